@@ -1,0 +1,11 @@
+"""torchrt: a path tracer in PyTorch tensor code for studying Monte Carlo sampling and denoising.
+
+The ray-casting core is :class:`Scene` (``trace``/``occluded``); cameras live in
+:mod:`torchrt.camera`, renders come from :func:`render`, images leave through :mod:`torchrt.io`.
+"""
+
+from torchrt.records import Hits, Rays
+from torchrt.scene import Scene, SceneError, SurfaceInteraction
+
+__all__ = ["Hits", "Rays", "Scene", "SceneError", "SurfaceInteraction"]
+__version__ = "0.1.0"

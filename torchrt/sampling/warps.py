@@ -1,0 +1,81 @@
+"""Sample warps from the unit square, each with its pdf and, where one exists, its inverse.
+
+Names follow Mitsuba 3's triad ``square_to_X``, ``square_to_X_pdf``, ``X_to_square`` so a test
+can find all three by name. The full warp set arrives with the sampling issue; the camera's
+thin lens needs the concentric disk now.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+__all__ = [
+    "square_to_uniform_disk_concentric",
+    "square_to_uniform_disk_concentric_pdf",
+    "uniform_disk_concentric_to_square",
+]
+
+
+def square_to_uniform_disk_concentric(u: torch.Tensor) -> torch.Tensor:
+    """Map the unit square to the unit disk, uniformly by area, with low distortion.
+
+    Args:
+        u: (N,2) points in ``[0,1)^2``.
+
+    Returns:
+        (N,2) points in the unit disk; density ``1/pi`` per unit area.
+
+    Example:
+        >>> square_to_uniform_disk_concentric(torch.tensor([[0.5, 0.5], [1.0, 0.5]]))
+        tensor([[0., 0.],
+                [1., 0.]])
+
+    References:
+        P. Shirley, K. Chiu, "A Low Distortion Map Between Disk and Square", JGT 2(3), 1997.
+        pbrt-v4 ``SampleUniformDiskConcentric`` (``src/pbrt/util/sampling.h``).
+    """
+    a = 2.0 * u - 1.0
+    ax, ay = a.unbind(-1)
+    use_x = ax.abs() > ay.abs()
+    r = torch.where(use_x, ax, ay)
+    safe_x = torch.where(ax == 0, torch.ones_like(ax), ax)
+    safe_y = torch.where(ay == 0, torch.ones_like(ay), ay)
+    theta = torch.where(use_x, (math.pi / 4) * (ay / safe_x), (math.pi / 2) - (math.pi / 4) * (ax / safe_y))
+    zero = (ax == 0) & (ay == 0)
+    out = torch.stack([r * torch.cos(theta), r * torch.sin(theta)], -1)
+    return torch.where(zero[:, None], torch.zeros_like(out), out)
+
+
+def square_to_uniform_disk_concentric_pdf(p: torch.Tensor, check_domain: bool = False) -> torch.Tensor:
+    """Density of :func:`square_to_uniform_disk_concentric` per unit area: ``1/pi`` inside the disk."""
+    pdf = torch.full(p.shape[:-1], 1.0 / math.pi, dtype=p.dtype, device=p.device)
+    if check_domain:
+        pdf = torch.where((p * p).sum(-1) <= 1.0, pdf, torch.zeros_like(pdf))
+    return pdf
+
+
+def uniform_disk_concentric_to_square(p: torch.Tensor) -> torch.Tensor:
+    """Inverse of :func:`square_to_uniform_disk_concentric` (pbrt-v4 ``InvertUniformDiskConcentricSample``)."""
+    x, y = p.unbind(-1)
+    r = torch.sqrt(x * x + y * y)
+    theta = torch.atan2(y, x)
+    theta = torch.where(theta < -math.pi / 4, theta + 2 * math.pi, theta)
+    # Sector of the square: right, top, left, bottom.
+    right = theta < math.pi / 4
+    top = ~right & (theta < 3 * math.pi / 4)
+    left = ~right & ~top & (theta < 5 * math.pi / 4)
+    ax = torch.where(
+        right,
+        r,
+        torch.where(
+            top,
+            r * (math.pi / 2 - theta) * 4 / math.pi,
+            torch.where(left, -r, -r * (theta - 3 * math.pi / 2) * 4 / math.pi),
+        ),
+    )
+    ay = torch.where(
+        right, r * theta * 4 / math.pi, torch.where(top, r, torch.where(left, -r * (theta - math.pi) * 4 / math.pi, -r))
+    )
+    return torch.stack([(ax + 1) / 2, (ay + 1) / 2], -1)

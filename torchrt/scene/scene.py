@@ -1,0 +1,392 @@
+"""The scene: triangle meshes and analytic spheres in one BVH, with the ray-casting contract.
+
+``scene.trace(origins, directions, t_max)`` and ``scene.occluded(origins, directions, t_max)``
+are the public ray-casting core (DESIGN.md). A scene is built in code from triangle arrays,
+trimesh meshes or files, and spheres; the BVH is (re)built lazily on the first query after a
+change. Primitive ids are unified: triangles ``0..T-1`` in insertion order, then spheres
+``T..T+S-1``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from torchrt._check import check_finite, check_shape
+from torchrt.geometry.bvh import DEFAULT_BINS, DEFAULT_LEAF_SIZE, build_bvh
+from torchrt.geometry.spheres import sphere_uv
+from torchrt.geometry.traversal import TraversalData, traverse
+from torchrt.records import Hits
+
+__all__ = ["Scene", "SceneError", "SurfaceInteraction"]
+
+
+class SceneError(ValueError):
+    """Invalid scene content; the message names the shape (and file) at fault."""
+
+
+@dataclass(frozen=True)
+class SurfaceInteraction:
+    """Geometry at the hit points of a ray batch (lanes that missed hold zeros).
+
+    Attributes:
+        p: (N,3) hit positions (barycentric interpolation for triangles, reprojected onto spheres).
+        n: (N,3) unit geometric normals (triangle winding ``(v1 - v0) x (v2 - v0)``; outward for spheres).
+        ns: (N,3) unit shading normals (interpolated vertex normals where the mesh has them, else ``n``).
+        shape_id: (N,) int64 index of the shape hit, -1 on a miss.
+        valid: (N,) bool, the ray hit something.
+    """
+
+    p: torch.Tensor
+    n: torch.Tensor
+    ns: torch.Tensor
+    shape_id: torch.Tensor
+    valid: torch.Tensor
+
+
+@dataclass(frozen=True)
+class _Shape:
+    kind: str  # "mesh" or "sphere"
+    name: str
+    vertices: torch.Tensor | None = None  # (V,3)
+    faces: torch.Tensor | None = None  # (F,3) int64
+    normals: torch.Tensor | None = None  # (V,3) or None
+    center: torch.Tensor | None = None  # (3,)
+    radius: float = 0.0
+
+
+class Scene:
+    """Triangles and spheres in one acceleration structure.
+
+    Args:
+        device: where the scene's tensors live and rays are traced (``"cpu"`` or ``"cuda"``).
+        dtype: floating dtype of geometry and rays (float32 default; float64 for oracles).
+        leaf_size: BVH leaf size (see :func:`torchrt.geometry.bvh.build_bvh`).
+        bins: BVH SAH bins.
+
+    Example:
+        >>> scene = Scene()
+        >>> _ = scene.add_sphere([0.0, 0.0, 0.0], 1.0)
+        >>> hits = scene.trace(torch.tensor([[0.0, 0.0, -3.0]]), torch.tensor([[0.0, 0.0, 1.0]]))
+        >>> float(hits.t[0]), int(hits.prim_id[0])
+        (2.0, 0)
+    """
+
+    def __init__(
+        self,
+        device: torch.device | str = "cpu",
+        dtype: torch.dtype = torch.float32,
+        leaf_size: int = DEFAULT_LEAF_SIZE,
+        bins: int = DEFAULT_BINS,
+    ) -> None:
+        if dtype not in (torch.float32, torch.float64):
+            raise TypeError(f"Scene dtype must be torch.float32 or torch.float64, got {dtype}")
+        self.device = torch.device(device)
+        self.dtype = dtype
+        self.leaf_size = leaf_size
+        self.bins = bins
+        self._shapes: list[_Shape] = []
+        self._data: TraversalData | None = None
+        self.camera: Any = None
+        self.build_seconds = 0.0
+
+    # ------------------------------------------------------------------ building
+    def add_mesh(
+        self,
+        vertices: torch.Tensor | Any,
+        faces: torch.Tensor | Any,
+        normals: torch.Tensor | Any | None = None,
+        name: str | None = None,
+    ) -> int:
+        """Add a triangle mesh; returns its shape id.
+
+        Args:
+            vertices: (V,3) finite positions (tensor or array-like).
+            faces: (F,3) integer vertex indices in ``[0, V)``.
+            normals: optional (V,3) per-vertex shading normals.
+            name: label used in error messages and ``info``.
+
+        Raises:
+            SceneError: non-finite vertices, out-of-range faces, or wrong shapes.
+        """
+        label = name or f"mesh {len(self._shapes)}"
+        v = self._as_float(vertices, f"{label}: vertices")
+        f = torch.as_tensor(faces, device=self.device)
+        if f.is_floating_point() or f.dtype == torch.bool:
+            raise SceneError(f"{label}: faces must be an integer tensor, got {f.dtype}")
+        f = f.to(torch.int64)
+        if f.ndim != 2 or f.shape[1] != 3:
+            raise SceneError(f"{label}: faces must have shape [F, 3], got {list(f.shape)}")
+        if f.numel() and (int(f.min()) < 0 or int(f.max()) >= v.shape[0]):
+            raise SceneError(
+                f"{label}: face indices must lie in [0, {v.shape[0]}), got [{int(f.min())}, {int(f.max())}]"
+            )
+        nrm = None
+        if normals is not None:
+            nrm = self._as_float(normals, f"{label}: normals")
+            if nrm.shape != v.shape:
+                raise SceneError(f"{label}: normals must match vertices {list(v.shape)}, got {list(nrm.shape)}")
+            nrm = torch.nn.functional.normalize(nrm, dim=1)
+        self._shapes.append(_Shape("mesh", label, vertices=v, faces=f, normals=nrm))
+        self._data = None
+        return len(self._shapes) - 1
+
+    def add_trimesh(self, mesh: Any, name: str | None = None, smooth: bool = True) -> int:
+        """Add a ``trimesh.Trimesh`` (or load a mesh file through trimesh); returns its shape id.
+
+        Args:
+            mesh: a ``trimesh.Trimesh``, a ``trimesh.Scene`` (its geometry is concatenated), or a
+                path to any file trimesh reads (OBJ, PLY, STL, GLB/GLTF, OFF).
+            name: label; defaults to the file name.
+            smooth: use the mesh's vertex normals as shading normals.
+
+        Raises:
+            SceneError: the file is missing or unreadable, or holds no triangles.
+        """
+        import trimesh
+
+        if isinstance(mesh, str | Path):
+            path = Path(mesh)
+            name = name or path.name
+            if not path.is_file():
+                raise SceneError(f"{path}: mesh file not found")
+            try:
+                mesh = trimesh.load(path, force="mesh", process=False)
+            except Exception as exc:
+                raise SceneError(f"{path}: trimesh could not read it ({exc})") from exc
+        if isinstance(mesh, trimesh.Scene):
+            mesh = mesh.to_mesh() if hasattr(mesh, "to_mesh") else mesh.dump(concatenate=True)
+        if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+            raise SceneError(f"{name or 'mesh'}: holds no triangles")
+        normals = None
+        if (smooth and "vertex_normals" in mesh._cache) or (smooth and mesh.vertex_normals is not None):
+            normals = torch.as_tensor(mesh.vertex_normals.copy())
+        return self.add_mesh(torch.as_tensor(mesh.vertices.copy()), torch.as_tensor(mesh.faces.copy()), normals, name)
+
+    def add_sphere(self, center: torch.Tensor | Any, radius: float, name: str | None = None) -> int:
+        """Add an analytic sphere; returns its shape id.
+
+        Raises:
+            SceneError: non-finite centre, or a radius that is not finite and positive.
+        """
+        label = name or f"sphere {len(self._shapes)}"
+        c = self._as_float(torch.as_tensor(center).reshape(1, 3), f"{label}: center").reshape(3)
+        r = float(radius)
+        if not (r > 0 and r < float("inf")):
+            raise SceneError(f"{label}: radius must be finite and > 0, got {radius}")
+        self._shapes.append(_Shape("sphere", label, center=c, radius=r))
+        self._data = None
+        return len(self._shapes) - 1
+
+    def _as_float(self, x: Any, what: str) -> torch.Tensor:
+        t = torch.as_tensor(x)
+        if not (t.is_floating_point() or t.dtype in (torch.int32, torch.int64)):
+            raise SceneError(f"{what} must be a float tensor, got {t.dtype}")
+        t = t.to(device=self.device, dtype=self.dtype)
+        if t.ndim != 2 or t.shape[1] != 3:
+            raise SceneError(f"{what} must have shape [N, 3], got {list(t.shape)}")
+        try:
+            check_finite(t, what)
+        except ValueError as exc:
+            raise SceneError(str(exc)) from None
+        return t
+
+    def build(self) -> Scene:
+        """Flatten the shapes and build the BVH now (otherwise done on the first query)."""
+        import time
+
+        start = time.perf_counter()
+        tris, tri_shape, tri_normals, has_n = [], [], [], []
+        for sid, s in enumerate(self._shapes):
+            if s.kind == "mesh":
+                assert s.vertices is not None and s.faces is not None
+                tris.append(s.vertices[s.faces])
+                tri_shape.append(torch.full((s.faces.shape[0],), sid, dtype=torch.int64, device=self.device))
+                nv = s.normals[s.faces] if s.normals is not None else torch.zeros_like(tris[-1])
+                tri_normals.append(nv)
+                has_n.append(torch.full((s.faces.shape[0],), s.normals is not None, device=self.device))
+        spheres = [(sid, s) for sid, s in enumerate(self._shapes) if s.kind == "sphere"]
+        kw = {"device": self.device, "dtype": self.dtype}
+        self._tri = torch.cat(tris) if tris else torch.zeros((0, 3, 3), **kw)
+        self._tri_normals = torch.cat(tri_normals) if tris else torch.zeros((0, 3, 3), **kw)
+        self._tri_has_normals = torch.cat(has_n) if tris else torch.zeros(0, dtype=torch.bool, device=self.device)
+        sph_c = torch.stack([s.center for _, s in spheres]) if spheres else torch.zeros((0, 3), **kw)
+        sph_r = torch.tensor([s.radius for _, s in spheres], **kw)
+        self._sph_c, self._sph_r = sph_c, sph_r
+        self._prim_shape = torch.cat(
+            [*tri_shape, torch.tensor([sid for sid, _ in spheres], dtype=torch.int64, device=self.device)]
+        )
+        num_tri = self._tri.shape[0]
+        prims = torch.cat(
+            [self._tri.reshape(num_tri, 9), torch.cat([sph_c, sph_r[:, None], torch.zeros((len(spheres), 5), **kw)], 1)]
+        )
+        kind = torch.cat([torch.zeros(num_tri, dtype=torch.int64), torch.ones(len(spheres), dtype=torch.int64)])
+        kind = kind.to(self.device)
+        lo = torch.cat([self._tri.amin(1), sph_c - sph_r[:, None]])
+        hi = torch.cat([self._tri.amax(1), sph_c + sph_r[:, None]])
+        # Zero-area triangles can never be hit: leave them out of the tree.
+        cross = torch.linalg.cross(self._tri[:, 1] - self._tri[:, 0], self._tri[:, 2] - self._tri[:, 0])
+        keep = torch.cat([(cross != 0).any(1), torch.ones(len(spheres), dtype=torch.bool, device=self.device)])
+        kept = keep.nonzero().flatten()
+        bvh = build_bvh(lo[kept].cpu(), hi[kept].cpu(), leaf_size=self.leaf_size, bins=self.bins).to(self.device)
+        self._data = TraversalData(bvh, prims[kept], kind[kept])
+        self._data.prim_id = kept[bvh.order]
+        self.bvh = bvh
+        self.build_seconds = time.perf_counter() - start
+        return self
+
+    # ------------------------------------------------------------------ queries
+    @property
+    def num_triangles(self) -> int:
+        """Triangles in the scene (degenerate ones included)."""
+        return sum(int(s.faces.shape[0]) for s in self._shapes if s.faces is not None)
+
+    @property
+    def num_spheres(self) -> int:
+        """Analytic spheres in the scene."""
+        return sum(1 for s in self._shapes if s.kind == "sphere")
+
+    @property
+    def shape_names(self) -> list[str]:
+        """Shape labels by shape id."""
+        return [s.name for s in self._shapes]
+
+    def _ready(self) -> TraversalData:
+        if self._data is None:
+            self.build()
+        assert self._data is not None
+        return self._data
+
+    def _check_rays(
+        self, origins: torch.Tensor, directions: torch.Tensor, t_max: torch.Tensor | float | None
+    ) -> torch.Tensor:
+        check_shape(origins, ["N", 3], "origins")
+        check_shape(directions, ["N", 3], "directions")
+        if origins.shape[0] != directions.shape[0]:
+            raise ValueError(
+                f"origins and directions must have the same N, got {origins.shape[0]} and {directions.shape[0]}"
+            )
+        for name, x in (("origins", origins), ("directions", directions)):
+            if x.dtype != self.dtype:
+                raise TypeError(f"{name} must be {self.dtype} like the scene, got {x.dtype}")
+            if x.device != self.device:
+                raise ValueError(f"{name} are on {x.device}, the scene is on {self.device}")
+        n = origins.shape[0]
+        if t_max is None:
+            return torch.full((n,), float("inf"), dtype=self.dtype, device=self.device)
+        t = torch.as_tensor(t_max, dtype=self.dtype, device=self.device)
+        if t.ndim == 0:
+            t = t.expand(n)
+        check_shape(t, [n], "t_max")
+        return t.contiguous()
+
+    def trace(
+        self,
+        origins: torch.Tensor,
+        directions: torch.Tensor,
+        t_max: torch.Tensor | float | None = None,
+        t_min: torch.Tensor | float = 0.0,
+        compile: bool | None = None,
+    ) -> Hits:
+        """Closest hit of each ray ``o + t d``, ``t`` in ``(t_min, t_max)``.
+
+        Args:
+            origins: (N,3) ray origins, the scene's dtype and device.
+            directions: (N,3) directions (any length; ``t`` is in units of it). Lanes with a
+                zero or non-finite direction or origin miss.
+            t_max: (N,) or scalar upper bound, default ``inf``.
+            t_min: (N,) or scalar lower bound, default 0 (spawn rays with
+                :func:`torchrt.geometry.offset.spawn_rays` rather than raising it).
+            compile: force or forbid the compiled traversal step (default: ``TORCHRT_COMPILE``).
+
+        Returns:
+            :class:`~torchrt.records.Hits` with ``t``, ``prim_id`` (-1 on a miss) and ``uv``
+            (triangle barycentrics, or the sphere's ``(phi/2pi, theta/pi)``).
+        """
+        t_max_t = self._check_rays(origins, directions, t_max)
+        t_min_t = torch.as_tensor(t_min, dtype=self.dtype, device=self.device).expand(origins.shape[0]).contiguous()
+        ok = torch.isfinite(origins).all(1) & torch.isfinite(directions).all(1) & (directions != 0).any(1)
+        o = torch.where(ok[:, None], origins, torch.zeros_like(origins))
+        d = torch.where(ok[:, None], directions, torch.ones_like(directions))
+        t_max_t = torch.where(ok, t_max_t, torch.full_like(t_max_t, -1.0))
+        data = self._ready()
+        t, prim, uv = traverse(data, o, d, t_min_t, t_max_t, any_hit=False, compile=compile)
+        num_tri = self._tri.shape[0]
+        is_sph = prim >= num_tri
+        if bool(is_sph.any()):
+            sid = (prim - num_tri).clamp(min=0)
+            p = o + t.nan_to_num(posinf=0.0)[:, None] * d
+            uv = torch.where(is_sph[:, None], sphere_uv(p - self._sph_c[sid]), uv)
+        return Hits(t, prim, uv)
+
+    def occluded(
+        self,
+        origins: torch.Tensor,
+        directions: torch.Tensor,
+        t_max: torch.Tensor | float | None = None,
+        t_min: torch.Tensor | float = 0.0,
+        compile: bool | None = None,
+    ) -> torch.Tensor:
+        """Whether anything is hit with ``t`` in ``(t_min, t_max)`` (any-hit shadow query).
+
+        Returns:
+            (N,) bool.
+        """
+        t_max_t = self._check_rays(origins, directions, t_max)
+        t_min_t = torch.as_tensor(t_min, dtype=self.dtype, device=self.device).expand(origins.shape[0]).contiguous()
+        ok = torch.isfinite(origins).all(1) & torch.isfinite(directions).all(1) & (directions != 0).any(1)
+        o = torch.where(ok[:, None], origins, torch.zeros_like(origins))
+        d = torch.where(ok[:, None], directions, torch.ones_like(directions))
+        t_max_t = torch.where(ok, t_max_t, torch.full_like(t_max_t, -1.0))
+        _, prim, _ = traverse(self._ready(), o, d, t_min_t, t_max_t, any_hit=True, compile=compile)
+        return prim >= 0
+
+    def interaction(self, origins: torch.Tensor, directions: torch.Tensor, hits: Hits) -> SurfaceInteraction:
+        """Positions, normals and shape ids at ``hits`` of the rays ``(origins, directions)``."""
+        self._ready()
+        valid = hits.prim_id >= 0
+        num_tri = self._tri.shape[0]
+        prim = hits.prim_id.clamp(min=0)
+        is_tri = valid & (prim < num_tri)
+        tid = prim.clamp(max=max(num_tri - 1, 0))
+        zeros = torch.zeros_like(origins)
+        if num_tri:
+            tri = self._tri[tid]
+            b1, b2 = hits.uv[:, 0:1], hits.uv[:, 1:2]
+            p_tri = (1 - b1 - b2) * tri[:, 0] + b1 * tri[:, 1] + b2 * tri[:, 2]
+            n_tri = torch.nn.functional.normalize(
+                torch.linalg.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), dim=1
+            )
+            nv = self._tri_normals[tid]
+            ns_tri = torch.nn.functional.normalize((1 - b1 - b2) * nv[:, 0] + b1 * nv[:, 1] + b2 * nv[:, 2], dim=1)
+            ns_tri = torch.where(self._tri_has_normals[tid][:, None], ns_tri, n_tri)
+        else:
+            p_tri = n_tri = ns_tri = zeros
+        is_sph = valid & ~is_tri
+        if self._sph_c.shape[0]:
+            sid = (prim - num_tri).clamp(0, self._sph_c.shape[0] - 1)
+            c, r = self._sph_c[sid], self._sph_r[sid][:, None]
+            p_ray = origins + hits.t.nan_to_num(posinf=0.0)[:, None] * directions
+            n_sph = torch.nn.functional.normalize(p_ray - c, dim=1)
+            p_sph = c + r * n_sph
+        else:
+            p_sph = n_sph = zeros
+        p = torch.where(is_tri[:, None], p_tri, torch.where(is_sph[:, None], p_sph, zeros))
+        n = torch.where(is_tri[:, None], n_tri, torch.where(is_sph[:, None], n_sph, zeros))
+        ns = torch.where(is_tri[:, None], ns_tri, torch.where(is_sph[:, None], n_sph, zeros))
+        shape = torch.where(valid, self._prim_shape[prim] if self._prim_shape.numel() else prim, -1)
+        return SurfaceInteraction(p, n, ns, shape, valid)
+
+    def bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """World-space bounding box ``(lo, hi)`` of the scene, each (3,)."""
+        data = self._ready()
+        return data.bounds[0, :3], data.bounds[0, 3:]
+
+    def __repr__(self) -> str:
+        return (
+            f"Scene(shapes={len(self._shapes)}, triangles={self.num_triangles}, spheres={self.num_spheres}, "
+            f"device={self.device}, dtype={self.dtype})"
+        )

@@ -30,7 +30,9 @@ def look_at(origin: torch.Tensor, target: torch.Tensor, up: torch.Tensor) -> tor
     if float(forward.norm()) == 0:
         raise ValueError("look_at: target equals origin")
     forward = forward / forward.norm()
-    right = torch.linalg.cross(up, forward)
+    if float(up.norm()) == 0:
+        raise ValueError("look_at: up is the zero vector")
+    right = torch.linalg.cross(up / up.norm(), forward)
     if float(right.norm()) < 1e-8:
         raise ValueError("look_at: up is parallel to the viewing direction")
     right = right / right.norm()
@@ -82,6 +84,8 @@ class PerspectiveCamera:
         self.world_from_camera = torch.as_tensor(self.world_from_camera, dtype=torch.float64)
         if self.prev_world_from_camera is None:
             self.prev_world_from_camera = self.world_from_camera.clone()
+        else:
+            self.prev_world_from_camera = torch.as_tensor(self.prev_world_from_camera, dtype=torch.float64)
 
     @staticmethod
     def from_look_at(

@@ -41,8 +41,8 @@ def ray_shear(direction: torch.Tensor) -> torch.Tensor:
         (N,9) rows ``Mx | My | Mz`` concatenated.
 
     Example:
-        >>> ray_shear(torch.tensor([[0.0, 0.0, 2.0]]))
-        tensor([[1.0000, 0.0000, -0.0000, 0.0000, 1.0000, -0.0000, 0.0000, 0.0000, 0.5000]])
+        >>> ray_shear(torch.tensor([[0.0, 0.0, 2.0]])).abs().tolist()
+        [[1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.5]]
     """
     kz = direction.abs().argmax(dim=1)
     kx = (kz + 1) % 3

@@ -48,6 +48,9 @@ def hash_uniform(pixel: torch.Tensor, sample: torch.Tensor | int, dim: int, seed
         >>> bool(((u >= 0) & (u < 1)).all())
         True
     """
+    # int64 throughout: a narrower pixel tensor would otherwise win type promotion over the 0-dim
+    # int64 state and the 32-bit arithmetic below would overflow.
+    pixel = torch.as_tensor(pixel).to(torch.int64)
     h = pcg_hash((torch.as_tensor(seed, dtype=torch.int64) * 0x9E3779B9 + dim) & _MASK)
     h = pcg_hash((h ^ (torch.as_tensor(sample, dtype=torch.int64) & _MASK)) & _MASK)
     h = pcg_hash((h ^ (pixel & _MASK)) ^ ((pixel >> 32) & _MASK))

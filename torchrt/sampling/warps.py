@@ -72,7 +72,7 @@ def uniform_disk_concentric_to_square(p: torch.Tensor) -> torch.Tensor:
         torch.where(
             top,
             r * (math.pi / 2 - theta) * 4 / math.pi,
-            torch.where(left, -r, -r * (theta - 3 * math.pi / 2) * 4 / math.pi),
+            torch.where(left, -r, r * (theta - 3 * math.pi / 2) * 4 / math.pi),
         ),
     )
     ay = torch.where(

@@ -1,0 +1,87 @@
+from __future__ import annotations
+
+import zlib
+
+import pytest
+import torch
+
+from torchrt.cli import main
+from torchrt.demo import demo_scene
+from torchrt.integrators.output import RenderOutput
+from torchrt.io.png import write_png
+from torchrt.render import render
+
+
+@pytest.fixture(scope="module")
+def small_render():
+    scene = demo_scene(48, 32)
+    return scene, render(scene, spp=2, seed=3)
+
+
+def test_render_channels_and_contract(small_render):
+    _, out = small_render
+    assert set(out) == {"color", "albedo", "normal", "depth", "position", "mesh_id", "spp"}
+    for name, t in out.items():
+        assert t.dtype == torch.float32 and t.shape[0] == 1 and t.shape[2:] == (32, 48), name
+    assert bool(torch.isfinite(out["color"]).all())
+    hit = out["mesh_id"][0, 0] >= 0
+    assert 0.5 < float(hit.float().mean()) < 1.0  # the sky is visible above the ground
+    assert bool(torch.isinf(out["depth"][0, 0][~hit]).all())
+    assert bool((out["depth"][0, 0][hit] > 0).all())
+    n = out["normal"][0].permute(1, 2, 0)[hit]
+    assert float((n.norm(dim=1) - 1).abs().max()) < 1e-5  # renormalised average of 2 jittered samples
+    # The key light casts shadows: some lit ground pixels are darker than the rest of the ground.
+    ground = out["mesh_id"][0, 0] == 0
+    lum = out["color"][0].mean(0)[ground]
+    assert float(lum.min()) < 0.5 * float(lum.max())
+
+
+def test_render_is_deterministic_and_seeded(small_render):
+    scene, out = small_render
+    again = render(scene, spp=2, seed=3)
+    assert torch.equal(out["color"], again["color"])
+    other = render(scene, spp=2, seed=4)
+    assert not torch.equal(out["color"], other["color"])
+
+
+def test_render_errors(small_render):
+    scene, _ = small_render
+    with pytest.raises(ValueError, match="available: eyelight"):
+        render(scene, integrator="nope")
+    with pytest.raises(ValueError, match="available: independent"):
+        render(scene, sampler="sobolx")
+    with pytest.raises(ValueError, match="spp"):
+        render(scene, spp=0)
+    with pytest.raises(ValueError, match="unknown channel"):
+        RenderOutput({"colour": torch.zeros(1, 3, 2, 2)})
+
+
+def test_png_roundtrip_header(tmp_path):
+    img = torch.zeros(1, 3, 4, 5)
+    img[0, 0, 1, 2] = 1.0
+    img[0, 1, 0, 0] = float("nan")  # NaN must not reach the file as garbage: it maps to 0
+    path = write_png(tmp_path / "a" / "x.png", img)
+    data = path.read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    idat = data.index(b"IDAT")
+    size = int.from_bytes(data[idat - 4 : idat], "big")
+    raw = zlib.decompress(data[idat + 4 : idat + 4 + size])
+    rows = [raw[r * 16 + 1 : (r + 1) * 16] for r in range(4)]
+    assert rows[1][6:9] == bytes([255, 0, 0])
+    assert rows[0][0:3] == bytes([0, 0, 0])
+    with pytest.raises(ValueError, match="C = 1 or 3"):
+        write_png(tmp_path / "y.png", torch.zeros(1, 2, 4, 4))
+
+
+def test_cli_render_and_errors(tmp_path, capsys):
+    out = tmp_path / "demo.png"
+    assert main(["render", "demo", "--spp", "1", "--width", "24", "--height", "16", "--png", str(out)]) == 0
+    assert out.read_bytes()[:4] == b"\x89PNG"
+    assert main(["render", str(tmp_path / "scene.json")]) == 2
+    assert "scene.json: not a scene torchrt can load yet" in capsys.readouterr().err
+    assert main(["render", str(tmp_path / "missing.obj")]) == 2
+    assert "missing.obj: mesh file not found" in capsys.readouterr().err
+    assert main(["render", "demo", "-o", str(tmp_path / "x.exr")]) == 2
+    assert "only .png output" in capsys.readouterr().err
+    assert main(["info", "demo"]) == 0
+    assert "BVH:" in capsys.readouterr().out

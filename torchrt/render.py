@@ -1,0 +1,83 @@
+"""``torchrt.render``: the public entry point that turns a scene and a camera into a RenderOutput."""
+
+from __future__ import annotations
+
+import torch
+
+from torchrt.integrators.eyelight import shade_eyelight
+from torchrt.integrators.output import RenderOutput, lanes_to_image
+from torchrt.sampling.hashing import hash_uniform
+from torchrt.scene.scene import Scene
+
+__all__ = ["INTEGRATORS", "SAMPLERS", "render"]
+
+#: Integrators available now; "path", "direct", "ao" and "gbuffer" arrive with later issues.
+INTEGRATORS = ("eyelight",)
+SAMPLERS = ("independent",)
+#: Channels taken from sample 0 so that they describe one consistent surface per pixel.
+_FIRST_SAMPLE = ("depth", "position", "mesh_id")
+
+
+def render(
+    scene: Scene,
+    spp: int = 1,
+    integrator: str = "eyelight",
+    sampler: str = "independent",
+    seed: int = 0,
+    frame: int = 0,
+    camera: object | None = None,
+    progress: bool = False,
+) -> RenderOutput:
+    """Render ``scene`` through its camera (or ``camera``).
+
+    Args:
+        scene: the scene; needs ``scene.camera`` unless ``camera`` is given.
+        spp: samples per pixel (>= 1), each with its own sub-pixel jitter.
+        integrator: one of :data:`INTEGRATORS`.
+        sampler: one of :data:`SAMPLERS`.
+        seed: seed of the counter-based random numbers; the same seed gives the same image.
+        frame: frame index (decorrelates the random numbers of animation frames).
+        camera: a :class:`~torchrt.camera.PerspectiveCamera` overriding the scene's.
+        progress: show a progress bar over samples.
+
+    Returns:
+        RenderOutput with color, albedo, normal, depth, position, mesh_id and spp channels; the
+        G-buffer channels are the average over samples (depth: nearest; mesh id: of the last sample).
+
+    Raises:
+        ValueError: an unknown integrator or sampler (the message lists the allowed names), spp < 1,
+            or no camera.
+    """
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"unknown integrator {integrator!r}; available: {', '.join(INTEGRATORS)}")
+    if sampler not in SAMPLERS:
+        raise ValueError(f"unknown sampler {sampler!r}; available: {', '.join(SAMPLERS)}")
+    if int(spp) < 1:
+        raise ValueError(f"spp must be >= 1, got {spp}")
+    cam = camera if camera is not None else scene.camera
+    if cam is None:
+        raise ValueError("the scene has no camera; pass camera=PerspectiveCamera(...)")
+    num = cam.num_pixels
+    pix = torch.arange(num, device=scene.device)
+    forward = cam.world_from_camera[:3, 2].to(device=scene.device, dtype=scene.dtype)
+    acc: dict[str, torch.Tensor] = {}
+    samples = range(int(spp))
+    if progress:
+        from tqdm import tqdm
+
+        samples = tqdm(samples, desc="render", unit="spp", leave=False)
+    stream = seed * 1000003 + frame
+    for s in samples:
+        u = torch.stack([hash_uniform(pix, s, 0, stream), hash_uniform(pix, s, 1, stream)], 1)
+        o, d = cam.generate_rays(pix, u)
+        ch = shade_eyelight(scene, o.to(scene.dtype), d.to(scene.dtype), forward)
+        for k, v in ch.items():
+            if k in _FIRST_SAMPLE:
+                acc.setdefault(k, v)
+            else:
+                acc[k] = acc.get(k, 0) + v
+    out = {k: (v if k in _FIRST_SAMPLE else v / spp) for k, v in acc.items()}
+    # The contract's normal is unit length: renormalise the average (pixels no sample hit stay 0).
+    out["normal"] = torch.nn.functional.normalize(out["normal"], dim=1)
+    out["spp"] = torch.full((num, 1), float(spp), device=scene.device)
+    return RenderOutput({k: lanes_to_image(v.float(), cam.height, cam.width) for k, v in out.items()})

@@ -206,7 +206,7 @@ def rel_text(x: float) -> str:
 def table(rows: list[dict]) -> str:
     out = [
         "| mesh | triangles | rays | query | torchrt Mrays/s | Embree Mrays/s (1 / 2 thr) | torchrt / Embree | prim id agree"
-        " | max rel t err | hit frac | lane-steps/ray | peak RSS MiB |",
+        " | max rel t err | hit frac | lane-steps/ray | RSS growth MiB |",
         "|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
@@ -233,19 +233,57 @@ def table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+def sweep(args) -> str:
+    """Leaf size x bins on the bunny: build time, SAH cost, traversal throughput (incoherent, closest)."""
+    name, v, f = load_meshes(True)[0]
+    lines = [
+        "| leaf size | bins | build s | SAH cost | lane-steps/ray | coherent Mrays/s | incoherent Mrays/s |",
+        "|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for leaf_size in (1, 2, 4, 8):
+        for bins in (8, 16, 32):
+            scene = Scene(leaf_size=leaf_size, bins=bins)
+            scene.add_mesh(torch.from_numpy(v), torch.from_numpy(f), name=name)
+            scene.build()
+            rays = make_rays(scene, camera_for(v, args.res))
+            rates, steps = [], 0.0
+            for kind in ("coherent", "incoherent"):
+                o, d = rays[kind]
+                n = o.shape[0]
+                tmin, tmax = torch.zeros(n), torch.full((n,), float("inf"))
+                st: dict[str, int] = {}
+                traverse(scene._data, o, d, tmin, tmax, compile=True, stats=st)
+                steps = st["steps"] / n
+                best = time_best(lambda: traverse(scene._data, o, d, tmin, tmax, compile=True), args.repeats)
+                rates.append(n / best / 1e6)
+            line = (
+                f"| {leaf_size} | {bins} | {scene.build_seconds:.3f} | {scene.bvh.sah_cost():.1f} | {steps:.1f} | "
+                f"{rates[0]:.3f} | {rates[1]:.3f} |"
+            )
+            print(line, flush=True)
+            lines.append(line)
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="smaller mesh and camera (smoke run)")
     ap.add_argument("--res", type=int, default=512)
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--leaf-size", type=int, default=4)
+    ap.add_argument("--leaf-size", type=int, default=2)
     ap.add_argument("--bins", type=int, default=16)
     ap.add_argument("--mesh", choices=["bunny", "all"], default="all")
+    ap.add_argument("--sweep", action="store_true", help="measure leaf size x bins on the bunny instead")
     ap.add_argument("--out", type=Path, help="write the table to this markdown file (section replaced)")
     args = ap.parse_args()
     if args.quick:
         args.res, args.repeats = 128, 1
     print(machine())
+    if args.sweep:
+        text = sweep(args)
+        if args.out:
+            write_section(args.out, "sweep", "BVH options: leaf size x bins (bunny)", args, text)
+        return
     rows = []
     for name, v, f in load_meshes(args.quick):
         if args.mesh == "bunny" and name != "bunny":
@@ -254,19 +292,28 @@ def main() -> None:
     text = table(rows)
     print(text)
     if args.out:
-        section = (
-            f"<!-- bench_rays -->\n## Ray casting: torchrt vs Embree\n\nMachine: {machine()}.\n"
-            f"Command: `python benchmarks/bench_rays.py` (leaf size {args.leaf_size}, {args.bins} bins, "
-            f"{args.res}x{args.res} rays, best of {args.repeats}).\n\n{text}\n<!-- /bench_rays -->\n"
-        )
-        old = args.out.read_text() if args.out.exists() else "# Benchmark results\n"
-        if "<!-- bench_rays -->" in old:
-            head, rest = old.split("<!-- bench_rays -->", 1)
-            tail = rest.split("<!-- /bench_rays -->", 1)[1]
-            old = head + section + tail.lstrip("\n")
-        else:
-            old = old.rstrip("\n") + "\n\n" + section
-        args.out.write_text(old)
+        write_section(args.out, "rays", "Ray casting: torchrt vs Embree", args, text)
+
+
+def write_section(path: Path, key: str, title: str, args, text: str) -> None:
+    """Replace (or append) the generated section ``key`` of the results file."""
+    options = f"{args.res}x{args.res} rays, best of {args.repeats}"
+    if key == "sweep":
+        command = f"--sweep --res {args.res} --repeats {args.repeats}"
+    else:
+        command, options = "", f"leaf size {args.leaf_size}, {args.bins} bins, " + options
+    section = (
+        f"<!-- bench_{key} -->\n## {title}\n\nMachine: {machine()}.\n"
+        f"Command: `python benchmarks/bench_rays.py {command}` ({options}).\n\n{text}\n<!-- /bench_{key} -->\n"
+    )
+    old = path.read_text() if path.exists() else "# Benchmark results\n"
+    if f"<!-- bench_{key} -->" in old:
+        head, rest = old.split(f"<!-- bench_{key} -->", 1)
+        tail = rest.split(f"<!-- /bench_{key} -->", 1)[1]
+        old = head + section + tail.lstrip("\n")
+    else:
+        old = old.rstrip("\n") + "\n\n" + section
+    path.write_text(old)
 
 
 if __name__ == "__main__":

@@ -117,3 +117,17 @@ def test_float64_scene_and_trimesh_scene():
     )
     assert float(hits.t[0]) == pytest.approx(4.5)
     assert hits.t.dtype == torch.float64
+
+
+def test_intersect_rays_record():
+    from torchrt import Rays
+
+    scene = Scene()
+    scene.add_sphere([0, 0, 0], 1.0)
+    o = torch.tensor([[0.0, 0, -3]]).expand(3, 3).contiguous()
+    d = torch.tensor([[0.0, 0, 1]]).expand(3, 3).contiguous()
+    rays = Rays.make(o, d, t_max=torch.tensor([5.0, 1.5, 5.0]), t_min=torch.tensor([0.0, 0.0, 2.5]))
+    hits = scene.intersect(rays)
+    assert hits.prim_id.tolist() == [0, -1, 0]
+    assert hits.t.tolist() == pytest.approx([2.0, math.inf, 4.0])  # t_min skips the front face
+    assert len(rays.take(torch.tensor([0, 2]))) == 2

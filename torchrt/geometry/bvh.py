@@ -24,7 +24,7 @@ from torchrt.geometry.bounds import box_area
 __all__ = ["BVH", "build_bvh"]
 
 #: Defaults chosen by ``benchmarks/bench_rays.py --sweep`` (see benchmarks/RESULTS.md).
-DEFAULT_LEAF_SIZE = 4
+DEFAULT_LEAF_SIZE = 2
 DEFAULT_BINS = 16
 #: Cost of one node traversal step relative to one primitive test.
 DEFAULT_TRAVERSAL_COST = 1.0

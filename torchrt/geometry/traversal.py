@@ -159,6 +159,10 @@ def _step_fn(n: int, compile: bool | None) -> Callable[..., tuple[torch.Tensor, 
     if not compile:
         return _step
     if "step" not in _COMPILED:
+        # One graph per (leaf size, spheres, any-hit) variant: allow more than dynamo's default 8.
+        import torch._dynamo.config as dynamo_config
+
+        dynamo_config.recompile_limit = max(dynamo_config.recompile_limit, 64)
         _COMPILED["step"] = torch.compile(_step, dynamic=True, fullgraph=True)
     return _COMPILED["step"]
 

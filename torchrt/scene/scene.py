@@ -19,7 +19,7 @@ from torchrt._check import check_finite, check_shape
 from torchrt.geometry.bvh import DEFAULT_BINS, DEFAULT_LEAF_SIZE, build_bvh
 from torchrt.geometry.spheres import sphere_uv
 from torchrt.geometry.traversal import TraversalData, traverse
-from torchrt.records import Hits
+from torchrt.records import Hits, Rays
 
 __all__ = ["Scene", "SceneError", "SurfaceInteraction"]
 
@@ -321,6 +321,10 @@ class Scene:
             p = o + t.nan_to_num(posinf=0.0)[:, None] * d
             uv = torch.where(is_sph[:, None], sphere_uv(p - self._sph_c[sid]), uv)
         return Hits(t, prim, uv)
+
+    def intersect(self, rays: Rays) -> Hits:
+        """Closest hits of a :class:`~torchrt.records.Rays` record (its ``t_min``/``t_max`` included)."""
+        return self.trace(rays.origin, rays.direction, rays.t_max, rays.t_min)
 
     def occluded(
         self,

@@ -108,12 +108,12 @@ def test_odd_resolution_centre_maps_to_forward() -> None:
 
 
 def test_axis_orientation() -> None:
-    # Identity camera: raster +x is world +x, raster +y (down) is world -y.
+    # Identity camera (Mitsuba convention): raster +x is world -x, raster +y (down) is world -y.
     cam = PerspectiveCamera(torch.eye(4), fov=60, width=4, height=4)
     idx = torch.tensor([lane(cam, 3, 0), lane(cam, 0, 3)])
     _, d = cam.generate_rays(idx, torch.full((2, 2), 0.5))
-    assert d[0, 0] > 0 and d[0, 1] > 0 and d[0, 2] > 0  # top right
-    assert d[1, 0] < 0 and d[1, 1] < 0 and d[1, 2] > 0  # bottom left
+    assert d[0, 0] < 0 and d[0, 1] > 0 and d[0, 2] > 0  # top right
+    assert d[1, 0] > 0 and d[1, 1] < 0 and d[1, 2] > 0  # bottom left
 
 
 def test_directions_are_unit_and_float32() -> None:
@@ -296,13 +296,13 @@ def test_previous_transform() -> None:
     p = torch.tensor([[0.3, 0.2, 1.0]], dtype=F64)
     torch.testing.assert_close(cam.project(p, previous=True), cam.project(p))
 
-    # Previous camera shifted by +1 along world x: the same point sits 1 unit further left in it.
+    # Previous camera shifted by +1 along world x (its left): the point moves from the left edge to the centre.
     prev = torch.eye(4).tolist()
     prev[0][3] = 1.0
     moved = PerspectiveCamera(torch.eye(4), fov=90, width=10, height=10, prev_world_from_camera=prev)
     assert moved.prev_world_from_camera.dtype == F64
     xy_now, _ = moved.project(torch.tensor([[1.0, 0.0, 1.0]], dtype=F64))
     xy_prev, z_prev = moved.project(torch.tensor([[1.0, 0.0, 1.0]], dtype=F64), previous=True)
-    torch.testing.assert_close(xy_now, torch.tensor([[10.0, 5.0]], dtype=F64))
+    torch.testing.assert_close(xy_now, torch.tensor([[0.0, 5.0]], dtype=F64))
     torch.testing.assert_close(xy_prev, torch.tensor([[5.0, 5.0]], dtype=F64))
     torch.testing.assert_close(z_prev, torch.tensor([1.0], dtype=F64))

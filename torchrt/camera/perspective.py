@@ -1,7 +1,9 @@
 """Pinhole and thin-lens perspective camera, with the matrices reprojection needs.
 
-Camera space is pbrt's: +x right, +y up, +z forward (left-handed). Raster space has its
-origin at the top-left corner of the image, +x right and +y down, in pixels; pixel ``(i, j)``
+Camera space is Mitsuba 3's: +z forward, +y up, +x to the image's *left* (``look_at`` puts
+``normalize(up x forward)`` in the first column of ``world_from_camera``), so that a scene file
+renders the same way round in torchrt and in Mitsuba. Raster space has its origin at the
+top-left corner of the image, +x right and +y down, in pixels; pixel ``(i, j)``
 covers ``[i, i+1) x [j, j+1)`` and lane ``j * width + i``.
 
 References:
@@ -32,13 +34,13 @@ def look_at(origin: torch.Tensor, target: torch.Tensor, up: torch.Tensor) -> tor
     forward = forward / forward.norm()
     if float(up.norm()) == 0:
         raise ValueError("look_at: up is the zero vector")
-    right = torch.linalg.cross(up / up.norm(), forward)
-    if float(right.norm()) < 1e-8:
+    left = torch.linalg.cross(up / up.norm(), forward)
+    if float(left.norm()) < 1e-8:
         raise ValueError("look_at: up is parallel to the viewing direction")
-    right = right / right.norm()
-    new_up = torch.linalg.cross(forward, right)
+    left = left / left.norm()
+    new_up = torch.linalg.cross(forward, left)
     m = torch.eye(4, dtype=origin.dtype)
-    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = right, new_up, forward, origin
+    m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = left, new_up, forward, origin
     return m
 
 
@@ -119,8 +121,8 @@ class PerspectiveCamera:
         """(4,4) map from raster ``(x, y, 1, 1)`` to the camera-space point on the plane z = 1."""
         tx, ty = self._tan_half()
         m = torch.zeros(4, 4, dtype=torch.float64)
-        m[0, 0] = 2 * tx / self.width
-        m[0, 3] = -tx
+        m[0, 0] = -2 * tx / self.width  # raster +x is camera -x (Mitsuba)
+        m[0, 3] = tx
         m[1, 1] = -2 * ty / self.height
         m[1, 3] = ty
         m[2, 3] = 1.0
@@ -134,7 +136,7 @@ class PerspectiveCamera:
         """
         tx, ty = self._tan_half()
         m = torch.zeros(4, 4, dtype=torch.float64)
-        m[0, 0] = self.width / (2 * tx)
+        m[0, 0] = -self.width / (2 * tx)
         m[0, 2] = self.width / 2
         m[1, 1] = -self.height / (2 * ty)
         m[1, 2] = self.height / 2

@@ -5,7 +5,7 @@ The ray-casting core is :class:`Scene` (``trace``/``occluded``); cameras live in
 """
 
 from torchrt.records import Hits, Rays
-from torchrt.scene import Scene, SceneError, SurfaceInteraction
+from torchrt.scene import Scene, SceneError, SurfaceInteraction, load_scene
 
-__all__ = ["Hits", "Rays", "Scene", "SceneError", "SurfaceInteraction"]
+__all__ = ["Hits", "Rays", "Scene", "SceneError", "SurfaceInteraction", "load_scene"]
 __version__ = "0.1.0"

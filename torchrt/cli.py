@@ -3,25 +3,64 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
+import warnings
 from pathlib import Path
+from typing import Any
 
 __all__ = ["main"]
 
+MESH_SUFFIXES = (".obj", ".ply", ".stl", ".glb", ".gltf", ".off")
+SCENE_SUFFIXES = (".json", ".toml", ".xml")
 
-def _load(scene_arg: str, width: int, height: int, device: str):
+
+def _parse_set(items: list[str]) -> dict[str, Any]:
+    """``key.path=value`` pairs; values are JSON when they parse as JSON, else strings."""
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise ValueError(f"--set {item!r}: expected key.path=value")
+        key, text = item.split("=", 1)
+        try:
+            out[key.strip()] = json.loads(text)
+        except json.JSONDecodeError:
+            out[key.strip()] = text
+    return out
+
+
+def _parse_resolution(text: str | None) -> tuple[int, int] | None:
+    if text is None:
+        return None
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--resolution {text!r}: expected WIDTHxHEIGHT, e.g. 512x384") from None
+    return w, h
+
+
+def _load(scene_arg: str, resolution: tuple[int, int] | None, overrides: dict[str, Any], device: str):
     from torchrt.demo import demo_scene, mesh_scene
+    from torchrt.scene.loader import load_scene
     from torchrt.scene.scene import SceneError
 
+    w, h = resolution or (512, 384)
     if scene_arg == "demo":
-        return demo_scene(width, height, device)
+        if overrides:
+            raise ValueError("--set applies to scene files, not to the built-in demo")
+        return demo_scene(w, h, device)
     path = Path(scene_arg)
-    if path.suffix.lower() in (".obj", ".ply", ".stl", ".glb", ".gltf", ".off"):
-        return mesh_scene(path, width, height, device)
+    suffix = path.suffix.lower()
+    if suffix in MESH_SUFFIXES:
+        return mesh_scene(path, w, h, device)
+    if suffix in SCENE_SUFFIXES:
+        if resolution is not None:
+            overrides = {**overrides, "resolution": resolution}
+        return load_scene(path, **overrides)
     raise SceneError(
-        f"{scene_arg}: not a scene torchrt can load yet; use 'demo' or a mesh file "
-        "(.obj .ply .stl .glb .gltf .off). Scene files (.json/.toml/.xml) arrive with the scene loader."
+        f"{scene_arg}: not a scene torchrt can load; use 'demo', a scene file ({' '.join(SCENE_SUFFIXES)}) "
+        f"or a mesh file ({' '.join(MESH_SUFFIXES)})"
     )
 
 
@@ -29,39 +68,66 @@ def _render(args: argparse.Namespace) -> int:
     import torch
 
     from torchrt.io.png import write_png
-    from torchrt.render import render
+    from torchrt.render import INTEGRATORS, render
 
-    if args.output and args.output.suffix.lower() != ".png":
-        raise ValueError(f"{args.output}: only .png output exists so far (EXR arrives with the scene-file issue)")
-    scene = _load(args.scene, args.width, args.height, args.device)
+    out_path: Path | None = args.output
+    if out_path and out_path.suffix.lower() not in (".png", ".exr"):
+        raise ValueError(f"{out_path}: output must be .exr or .png")
+    scene = _load(args.scene, _parse_resolution(args.resolution), _parse_set(args.set), args.device)
+    opts = getattr(scene, "render_options", {}) or {}
+    spp = args.spp or opts.get("spp", 4)
+    integrator = args.integrator or opts.get("integrator", "eyelight")
+    if integrator not in INTEGRATORS:
+        warnings.warn(
+            f"{args.scene}: integrator {integrator!r} does not exist in this version; rendering with 'eyelight'",
+            stacklevel=1,
+        )
+        integrator = "eyelight"
+    seed = args.seed if args.seed is not None else opts.get("seed", 0)
     t0 = time.perf_counter()
     scene.build()
-    print(f"{scene}: BVH built in {scene.build_seconds:.2f} s", file=sys.stderr)
-    out = render(scene, spp=args.spp, integrator=args.integrator, sampler=args.sampler, seed=args.seed, progress=True)
+    out = render(
+        scene, spp=spp, integrator=integrator, sampler=args.sampler, seed=seed, frame=args.frame, progress=True
+    )
     elapsed = time.perf_counter() - t0
     color = out["color"]
     if not bool(torch.isfinite(color).all()):
         raise RuntimeError("the render produced non-finite pixels; refusing to write them")
+    written = []
+    if out_path and out_path.suffix.lower() == ".exr":
+        from torchrt.io.exr import write_exr
+
+        meta = {"spp": spp, "seed": seed, "integrator": integrator, "sampler": args.sampler, "scene": args.scene}
+        written.append(write_exr(out_path, out, metadata=meta))
+    elif out_path:
+        written.append(write_png(out_path, color))
     if args.png:
-        print(f"wrote {write_png(args.png, color)}", file=sys.stderr)
-    if args.output:
-        if args.output.suffix.lower() == ".png":
-            print(f"wrote {write_png(args.output, color)}", file=sys.stderr)
-        else:
-            print(
-                f"{args.output}: only .png output exists so far (EXR arrives with the scene-file issue)",
-                file=sys.stderr,
-            )
-            return 2
-    print(f"{args.width}x{args.height} at {args.spp} spp in {elapsed:.2f} s", file=sys.stderr)
+        written.append(write_png(args.png, color))
+    cam = scene.camera
+    rate = cam.num_pixels * spp / max(elapsed, 1e-9)
+    where = ", ".join(str(p) for p in written) or "nothing written (give -o or --png)"
+    print(f"{cam.width}x{cam.height}, {spp} spp, {integrator}: {elapsed:.2f} s ({rate:,.0f} samples/s) -> {where}")
     return 0
 
 
 def _info(args: argparse.Namespace) -> int:
-    scene = _load(args.scene, 64, 64, "cpu").build()
+    scene = _load(args.scene, None, _parse_set(args.set), "cpu").build()
     bvh = scene.bvh
+    lo, hi = (b.tolist() for b in scene.bounds())
     print(f"{scene}")
-    print(f"shapes: {', '.join(scene.shape_names)}")
+    print(f"bounds: [{', '.join(f'{v:.4g}' for v in lo)}] to [{', '.join(f'{v:.4g}' for v in hi)}]")
+    for i, name in enumerate(scene.shape_names):
+        mat = scene.materials[i] if i < len(scene.materials) else None
+        emit = scene.shape_emitters[i] if i < len(scene.shape_emitters) else None
+        extra = f", emits {emit.params['radiance'].tolist()}" if emit is not None else ""
+        print(f"  shape {i}: {name}: material {mat.type if mat is not None else '(none)'}{extra}")
+    for e in getattr(scene, "emitters", []):
+        print(f"  emitter: {e.type}")
+    if getattr(scene, "render_options", None):
+        print(f"render: {scene.render_options}")
+    cam = scene.camera
+    if cam is not None:
+        print(f"camera: {cam.width}x{cam.height}, fov {cam.fov} ({cam.fov_axis})")
     print(f"BVH: {bvh.num_nodes} nodes, depth {bvh.depth}, largest leaf {bvh.leaf_size}, SAH cost {bvh.sah_cost():.1f}")
     print(f"build: {scene.build_seconds:.3f} s")
     return 0
@@ -74,19 +140,21 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="torchrt", description="A path tracer in PyTorch tensor code.")
     sub = ap.add_subparsers(dest="command", required=True)
     r = sub.add_parser("render", help="render a scene to an image")
-    r.add_argument("scene", help="'demo' (built-in) or a mesh file")
-    r.add_argument("-o", "--output", type=Path, help="output image (.png for now)")
+    r.add_argument("scene", help="'demo' (built-in), a scene file (.json .toml .xml) or a mesh file")
+    r.add_argument("-o", "--output", type=Path, help="output image: .exr (every channel) or .png")
     r.add_argument("--png", type=Path, help="PNG preview path")
-    r.add_argument("--spp", type=int, default=4, help="samples per pixel (default 4)")
-    r.add_argument("--integrator", default="eyelight", choices=INTEGRATORS)
+    r.add_argument("--spp", type=int, help="samples per pixel (default: the scene's, else 4)")
+    r.add_argument("--integrator", choices=INTEGRATORS, help="default: the scene's when it exists, else eyelight")
     r.add_argument("--sampler", default="independent", choices=SAMPLERS)
-    r.add_argument("--seed", type=int, default=0)
-    r.add_argument("--width", type=int, default=512)
-    r.add_argument("--height", type=int, default=384)
+    r.add_argument("--seed", type=int)
+    r.add_argument("--resolution", help="WIDTHxHEIGHT (default: the scene's; 512x384 for demo and meshes)")
+    r.add_argument("--frame", type=int, default=0, help="frame index")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scene value")
     r.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
     r.set_defaults(func=_render)
-    i = sub.add_parser("info", help="print scene and BVH statistics")
+    i = sub.add_parser("info", help="print what a scene holds: shapes, materials, lights, BVH")
     i.add_argument("scene")
+    i.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     i.set_defaults(func=_info)
     args = ap.parse_args(argv)
     from torchrt.scene.scene import SceneError

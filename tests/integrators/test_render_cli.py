@@ -20,7 +20,7 @@ def small_render():
 
 def test_render_channels_and_contract(small_render):
     _, out = small_render
-    assert set(out) == {"color", "albedo", "normal", "depth", "position", "mesh_id", "spp"}
+    assert set(out) == {"color", "albedo", "normal", "depth", "position", "mesh_id", "emission", "spp"}
     for name, t in out.items():
         assert t.dtype == torch.float32 and t.shape[0] == 1 and t.shape[2:] == (32, 48), name
     assert bool(torch.isfinite(out["color"]).all())
@@ -75,13 +75,38 @@ def test_png_roundtrip_header(tmp_path):
 
 def test_cli_render_and_errors(tmp_path, capsys):
     out = tmp_path / "demo.png"
-    assert main(["render", "demo", "--spp", "1", "--width", "24", "--height", "16", "--png", str(out)]) == 0
+    assert main(["render", "demo", "--spp", "1", "--resolution", "24x16", "--png", str(out)]) == 0
     assert out.read_bytes()[:4] == b"\x89PNG"
+    assert main(["render", str(tmp_path / "scene.yaml")]) == 2
+    assert "scene.yaml: not a scene torchrt can load" in capsys.readouterr().err
     assert main(["render", str(tmp_path / "scene.json")]) == 2
-    assert "scene.json: not a scene torchrt can load yet" in capsys.readouterr().err
+    assert "scene.json: scene file not found" in capsys.readouterr().err
     assert main(["render", str(tmp_path / "missing.obj")]) == 2
     assert "missing.obj: mesh file not found" in capsys.readouterr().err
-    assert main(["render", "demo", "-o", str(tmp_path / "x.exr")]) == 2
-    assert "only .png output" in capsys.readouterr().err
+    assert main(["render", "demo", "-o", str(tmp_path / "x.tif")]) == 2
+    assert "output must be .exr or .png" in capsys.readouterr().err
+    assert main(["render", "demo", "--resolution", "12by8"]) == 2
+    assert "expected WIDTHxHEIGHT" in capsys.readouterr().err
     assert main(["info", "demo"]) == 0
     assert "BVH:" in capsys.readouterr().out
+
+
+def test_cli_scene_file_with_overrides(tmp_path, capsys):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    cornell = Path(__file__).resolve().parents[2] / "scenes" / "cornell_box.json"
+    png = tmp_path / "c.png"
+    cmd = [sys.executable, "-m", "torchrt.cli", "render", str(cornell), "--resolution", "24x16", "--spp", "1",
+           "--set", "camera.fov=30", "--png", str(png)]  # fmt: skip
+    done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stderr
+    assert "24x16, 1 spp, eyelight" in done.stdout and str(png) in done.stdout
+    assert "'path' does not exist in this version" in done.stderr  # warned, not silent
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    assert main(["info", str(cornell)]) == 0
+    info = capsys.readouterr().out
+    assert "left wall (red): material diffuse" in info and "emits [17.0, 12.0, 4.0]" in info
+    assert main(["render", str(cornell), "--set", "render.spp=0"]) == 2
+    assert "render.spp: expected an integer >= 1" in capsys.readouterr().err

@@ -92,6 +92,12 @@ class Scene:
         self._data: TraversalData | None = None
         self.camera: Any = None
         self.build_seconds = 0.0
+        # Filled by load_scene; code-built scenes may pass material/emitter to add_mesh/add_sphere.
+        self.materials: list[Any] = []
+        self.shape_emitters: list[Any] = []
+        self.emitters: list[Any] = []
+        self.render_options: dict[str, Any] = {}
+        self.source: str | None = None
 
     # ------------------------------------------------------------------ building
     def add_mesh(
@@ -100,6 +106,8 @@ class Scene:
         faces: torch.Tensor | Any,
         normals: torch.Tensor | Any | None = None,
         name: str | None = None,
+        material: Any = None,
+        emitter: Any = None,
     ) -> int:
         """Add a triangle mesh; returns its shape id.
 
@@ -108,6 +116,8 @@ class Scene:
             faces: (F,3) integer vertex indices in ``[0, V)``.
             normals: optional (V,3) per-vertex shading normals.
             name: label used in error messages and ``info``.
+            material: a :class:`~torchrt.scene.specs.MaterialSpec` (None: the default grey).
+            emitter: an area :class:`~torchrt.scene.specs.EmitterSpec` or None.
 
         Raises:
             SceneError: non-finite vertices, out-of-range faces, or wrong shapes.
@@ -131,6 +141,11 @@ class Scene:
                 raise SceneError(f"{label}: normals must match vertices {list(v.shape)}, got {list(nrm.shape)}")
             nrm = torch.nn.functional.normalize(nrm, dim=1)
         self._shapes.append(_Shape("mesh", label, vertices=v, faces=f, normals=nrm))
+        return self._added(material, emitter)
+
+    def _added(self, material: Any, emitter: Any) -> int:
+        self.materials.append(material)
+        self.shape_emitters.append(emitter)
         self._data = None
         return len(self._shapes) - 1
 
@@ -166,8 +181,15 @@ class Scene:
             normals = torch.as_tensor(mesh.vertex_normals.copy())
         return self.add_mesh(torch.as_tensor(mesh.vertices.copy()), torch.as_tensor(mesh.faces.copy()), normals, name)
 
-    def add_sphere(self, center: torch.Tensor | Any, radius: float, name: str | None = None) -> int:
-        """Add an analytic sphere; returns its shape id.
+    def add_sphere(
+        self,
+        center: torch.Tensor | Any,
+        radius: float,
+        name: str | None = None,
+        material: Any = None,
+        emitter: Any = None,
+    ) -> int:
+        """Add an analytic sphere; returns its shape id (``material``/``emitter`` as in :meth:`add_mesh`).
 
         Raises:
             SceneError: non-finite centre, or a radius that is not finite and positive.
@@ -178,8 +200,7 @@ class Scene:
         if not (r > 0 and r < float("inf")):
             raise SceneError(f"{label}: radius must be finite and > 0, got {radius}")
         self._shapes.append(_Shape("sphere", label, center=c, radius=r))
-        self._data = None
-        return len(self._shapes) - 1
+        return self._added(material, emitter)
 
     def _as_float(self, x: Any, what: str) -> torch.Tensor:
         t = torch.as_tensor(x)

@@ -1,0 +1,179 @@
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+import torch
+
+from torchrt import SceneError, load_scene
+from torchrt.render import render
+from torchrt.scene.transforms import parse_transform, rotation
+
+ROOT = Path(__file__).resolve().parents[2]
+CORNELL = ROOT / "scenes" / "cornell_box.json"
+
+
+def _minimal(**shape):
+    return {"camera": {"type": "perspective"}, "shapes": [{"type": "sphere", **shape}]}
+
+
+def test_cornell_box_loads_and_faces_the_right_way():
+    scene = load_scene(CORNELL, resolution=(32, 32))
+    assert scene.num_triangles == 36 and len(scene.shape_names) == 8
+    assert scene.camera.width == 32 and scene.render_options["spp"] == 64
+    assert [m.type for m in scene.materials].count("diffuse") == 8
+    light = scene.shape_names.index("light")
+    assert scene.shape_emitters[light].params["radiance"].tolist() == [17.0, 12.0, 4.0]
+    out = render(scene, spp=1)
+    ids = out["mesh_id"][0, 0]
+    # Lookat convention (Mitsuba's): the red wall is on the image's left, the green one on its right.
+    assert scene.shape_names[int(ids[16, 2])] == "left wall (red)"
+    assert scene.shape_names[int(ids[16, 29])] == "right wall (green)"
+    assert int(ids[16, 0]) == -1  # the open front: the corner pixels see past the box
+    assert scene.shape_names[int(ids[0, 16])] == "ceiling"
+    assert scene.shape_names[int(ids[31, 16])] == "floor"
+    assert bool(torch.isfinite(out["color"]).all())
+    # The emitter shows in the emission channel.
+    assert float(out["emission"][0].amax()) == 17.0
+
+
+def test_json_toml_and_dict_agree(tmp_path):
+    desc = _minimal(center=[0, 0, -5], radius=2.0)
+    desc["render"] = {"spp": 3}
+    (tmp_path / "s.json").write_text(json.dumps(desc))
+    toml = '[camera]\ntype = "perspective"\n[render]\nspp = 3\n'
+    toml += '[[shapes]]\ntype = "sphere"\ncenter = [0, 0, -5]\nradius = 2.0\n'
+    (tmp_path / "s.toml").write_text(toml)
+    scenes = [load_scene(desc), load_scene(tmp_path / "s.json"), load_scene(tmp_path / "s.toml")]
+    for s in scenes:
+        assert s.render_options["spp"] == 3
+        torch.testing.assert_close(s.bounds()[0], torch.tensor([-2.0, -2.0, -7.0]))
+
+
+def test_overrides():
+    scene = load_scene(CORNELL, spp=5, resolution=(20, 10), **{"camera.fov": 30.0, "render.seed": 7})
+    assert scene.render_options["spp"] == 5 and scene.render_options["seed"] == 7
+    assert (scene.camera.width, scene.camera.height, scene.camera.fov) == (20, 10, 30.0)
+    with pytest.raises(SceneError, match="unknown override"):
+        load_scene(CORNELL, bogus=1)
+    with pytest.raises(SceneError, match=r"render\.spp: expected an integer >= 1"):
+        load_scene(CORNELL, spp=0)
+
+
+def test_transform_order_and_forms():
+    m = parse_transform([{"translate": [1, 0, 0]}, {"rotate": {"axis": [0, 0, 1], "angle": 90}}])
+    # First translate, then rotate: the origin goes to (1,0,0) and then to (0,1,0).
+    assert [round(v, 9) for v in (m @ torch.tensor([0, 0, 0, 1.0], dtype=torch.float64))[:3].tolist()] == [0, 1, 0]
+    torch.testing.assert_close(parse_transform(m.tolist()), m)
+    torch.testing.assert_close(parse_transform({"rotate": {"axis": [0, 0, 1], "angle": 90}}), rotation([0, 0, 1], 90))
+    scene = load_scene(_minimal(to_world=[{"scale": 2}, {"translate": [0, 0, -5]}]))
+    torch.testing.assert_close(scene.bounds()[0], torch.tensor([-2.0, -2.0, -7.0]))
+
+
+def test_mesh_file_relative_to_scene(tmp_path):
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "tri.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    desc = {"camera": {"type": "perspective"}, "shapes": [{"type": "obj", "filename": "meshes/tri.obj"}]}
+    (tmp_path / "s.json").write_text(json.dumps(desc))
+    assert load_scene(tmp_path / "s.json").num_triangles == 1
+
+
+@pytest.mark.parametrize(
+    ("text", "pattern"),
+    [
+        ('{"camera": {"type": "perspective"},}', r"bad\.json: malformed JSON at line 1"),
+        (
+            '{"camera": {"type": "perspective"}, "lights": []}',
+            r"bad\.json: lights: unknown key; allowed: camera, emitters",
+        ),
+        ('{"camera": {"fov": 40}}', r"camera\.type: missing required key"),
+        ('{"camera": {"type": "orthographic"}}', r"camera\.type: unknown camera 'orthographic'; known: perspective"),
+        ('{"shapes": [{"type": "torus"}]}', r"shapes\[0\]\.type: unknown shape 'torus'; known: obj, ply"),
+        (
+            '{"shapes": [{"type": "sphere", "material": {"type": "velvet"}}]}',
+            r"shapes\[0\]\.material\.type: unknown material 'velvet'; known: diffuse",
+        ),
+        (
+            '{"shapes": [{"type": "sphere", "material": "gold"}]}',
+            r"shapes\[0\]\.material: unknown material name 'gold'",
+        ),
+        ('{"shapes": [{"type": "sphere", "colour": 1}]}', r"shapes\[0\]\.colour: unknown key"),
+        (
+            '{"shapes": [{"type": "obj", "filename": "nope.obj"}]}',
+            r"shapes\[0\]\.filename: mesh file not found: .*nope\.obj",
+        ),
+        (
+            '{"shapes": [{"type": "sphere", "to_world": [{"translate": [NaN, 0, 0]}]}]}',
+            r"shapes\[0\]\.to_world\[0\]\.translate: non-finite",
+        ),
+        (
+            '{"shapes": [{"type": "sphere", "to_world": [{"scale": [1, 2, 1]}]}]}',
+            r"shapes\[0\]\.to_world: a sphere's transform may only",
+        ),
+        (
+            '{"shapes": [{"type": "sphere", "to_world": [{"shear": 1}]}]}',
+            r"unknown operation 'shear'; known: lookat, matrix",
+        ),
+        (
+            '{"shapes": [{"type": "sphere", "emitter": {"type": "point", "position": [0, 0, 0]}}]}',
+            r"shapes\[0\]\.emitter\.type: 'point' is not allowed here; allowed: area",
+        ),
+        ('{"materials": {"m": {"type": "diffuse", "reflectance": 1.5}}}', r"materials\.m\.reflectance: must be <= 1"),
+        ('{"materials": {"m": {"type": "conductor", "material": "Unobtainium"}}}', r"unknown metal 'Unobtainium'"),
+        ('{"materials": {"m": {"type": "dielectric", "int_ior": "jelly"}}}', r"unknown IOR name 'jelly'"),
+        (
+            '{"emitters": [{"type": "envmap", "filename": "sky.exr"}]}',
+            r"emitters\[0\]\.filename: environment map not found",
+        ),
+        ('{"render": {"integrator": "photon"}}', r"render\.integrator: unknown integrator 'photon'; known: path"),
+        ('{"render": {"sampler": "magic"}}', r"render\.sampler: unknown sampler 'magic'"),
+        (
+            '{"camera": {"type": "perspective", "resolution": [0, 10]}}',
+            r"camera\.resolution\[0\]: expected an integer >= 1",
+        ),
+    ],
+)
+def test_errors_name_file_and_key(tmp_path, text, pattern):
+    path = tmp_path / "bad.json"
+    path.write_text(text)
+    with pytest.raises(SceneError, match=pattern):
+        load_scene(path)
+
+
+def test_file_level_errors(tmp_path):
+    with pytest.raises(SceneError, match=r"missing\.json: scene file not found"):
+        load_scene(tmp_path / "missing.json")
+    (tmp_path / "s.yaml").write_text("a: 1")
+    with pytest.raises(SceneError, match=r"unknown scene file type '\.yaml'"):
+        load_scene(tmp_path / "s.yaml")
+    (tmp_path / "bad.toml").write_text("[camera\n")
+    with pytest.raises(SceneError, match=r"bad\.toml: malformed TOML"):
+        load_scene(tmp_path / "bad.toml")
+    (tmp_path / "empty.obj").write_text("v 0 0 0\nv 1 0 0\n")
+    (tmp_path / "e.json").write_text('{"shapes": [{"type": "obj", "filename": "empty.obj"}]}')
+    with pytest.raises(SceneError, match=r"shapes\[0\]\.filename: .*empty\.obj holds no triangles"):
+        load_scene(tmp_path / "e.json")
+
+
+def test_materials_resolved_with_defaults():
+    scene = load_scene(
+        {
+            "materials": {"gold": {"type": "roughconductor", "material": "Au"}},
+            "shapes": [
+                {"type": "sphere", "material": "gold"},
+                {"type": "cube", "material": {"type": "twosided", "bsdf": {"type": "roughplastic"}}},
+                {"type": "disk", "material": {"type": "dielectric", "int_ior": "water"}},
+                {"type": "rectangle"},
+            ],
+        }
+    )
+    gold, plastic, water, default = scene.materials
+    assert gold.params["alpha"] == 0.1 and gold.params["distribution"] == "ggx"
+    assert gold.albedo[0] > gold.albedo[2]  # gold reflects red more than blue
+    assert plastic.type == "twosided" and plastic.params["bsdf"].type == "roughplastic"
+    assert water.params["int_ior"] == pytest.approx(1.333) and water.params["ext_ior"] == pytest.approx(1.000277)
+    assert default.type == "diffuse" and default.albedo.tolist() == [0.5, 0.5, 0.5]
+    assert scene.num_triangles == 12 + 64 + 2
+    assert not math.isnan(float(scene.bounds()[1].sum()))

@@ -1,0 +1,349 @@
+"""``load_scene``: the native scene format (dict, .json, .toml) and Mitsuba 3 XML, into a Scene.
+
+The format is documented in docs/scene-format.md. Every error is a :class:`SceneError` whose
+message starts with the file and the key path (``cornell.json: shapes[3].material.type: ...``).
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import tomllib
+import warnings
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from torchrt.camera.perspective import PerspectiveCamera
+from torchrt.scene.scene import Scene, SceneError
+from torchrt.scene.specs import EmitterSpec, MaterialSpec, SpecError, parse_emitter, parse_material
+from torchrt.scene.transforms import TransformError, parse_transform
+
+__all__ = ["INTEGRATOR_NAMES", "SAMPLER_NAMES", "SHAPE_TYPES", "load_scene"]
+
+MESH_TYPES = ("obj", "ply", "stl", "gltf", "glb", "off", "mesh")
+SHAPE_TYPES = (*MESH_TYPES, "sphere", "rectangle", "cube", "disk")
+#: Names a scene may ask for; torchrt.render says which of them exist in this version.
+INTEGRATOR_NAMES = ("path", "direct", "ao", "gbuffer", "eyelight")
+SAMPLER_NAMES = ("independent", "stratified", "halton", "sobol", "pmj02", "zsobol", "ldsampler", "multijitter")
+#: Shortcut overrides of load_scene and their key paths.
+SHORTCUTS = {
+    "spp": "render.spp",
+    "max_depth": "render.max_depth",
+    "integrator": "render.integrator",
+    "sampler": "render.sampler",
+    "seed": "render.seed",
+    "resolution": "camera.resolution",
+    "fov": "camera.fov",
+}
+DEFAULT_MATERIAL = {"type": "diffuse", "reflectance": 0.5}
+
+
+def _fail(src: str, path: str, msg: str) -> SceneError:
+    return SceneError(f"{src}: {path}: {msg}" if path else f"{src}: {msg}")
+
+
+def _read(path: Path, overrides: dict[str, Any]) -> dict[str, Any]:
+    if not path.is_file():
+        raise SceneError(f"{path}: scene file not found")
+    suffix = path.suffix.lower()
+    text = path.read_text()
+    if suffix == ".json":
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise SceneError(f"{path}: malformed JSON at line {exc.lineno}, column {exc.colno}: {exc.msg}") from None
+    if suffix == ".toml":
+        try:
+            return tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SceneError(f"{path}: malformed TOML: {exc}") from None
+    if suffix == ".xml":
+        from torchrt.scene.mitsuba import MitsubaError, mitsuba_to_dict
+
+        defaults = {k: str(overrides.pop(k)) for k in list(overrides) if k not in SHORTCUTS and "." not in k}
+        try:
+            return mitsuba_to_dict(path, **defaults)
+        except MitsubaError as exc:
+            raise SceneError(str(exc)) from None
+    raise SceneError(f"{path}: unknown scene file type {suffix!r}; torchrt reads .json, .toml and .xml (Mitsuba 3)")
+
+
+def _apply_overrides(desc: dict[str, Any], overrides: dict[str, Any], src: str) -> None:
+    for key, value in overrides.items():
+        path = SHORTCUTS.get(key, key)
+        if "." not in path:
+            raise _fail(
+                src, key, f"unknown override; use a key path such as 'camera.fov' or one of {', '.join(SHORTCUTS)}"
+            )
+        node = desc
+        parts = path.split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise _fail(src, path, "cannot override inside a non-table value")
+        node[parts[-1]] = list(value) if isinstance(value, tuple) else value
+
+
+def _keys(d: Any, allowed: set[str], src: str, path: str, required: tuple[str, ...] = ()) -> dict[str, Any]:
+    if not isinstance(d, dict):
+        raise _fail(src, path, f"expected a table (dict), got {type(d).__name__}")
+    extra = sorted(set(d) - allowed)
+    if extra:
+        raise _fail(
+            src, f"{path}.{extra[0]}" if path else extra[0], f"unknown key; allowed: {', '.join(sorted(allowed))}"
+        )
+    for r in required:
+        if r not in d:
+            raise _fail(src, f"{path}.{r}" if path else r, "missing required key")
+    return d
+
+
+def _int(x: Any, src: str, path: str, lo: int) -> int:
+    if isinstance(x, bool) or not isinstance(x, int) or x < lo:
+        raise _fail(src, path, f"expected an integer >= {lo}, got {x!r}")
+    return x
+
+
+def _num(x: Any, src: str, path: str, lo: float = -math.inf, hi: float = math.inf) -> float:
+    if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x) or not lo <= x <= hi:
+        raise _fail(src, path, f"expected a finite number in [{lo}, {hi}], got {x!r}")
+    return float(x)
+
+
+def _transform(x: Any, src: str, path: str) -> torch.Tensor:
+    try:
+        return parse_transform(x, path)
+    except TransformError as exc:
+        raise SceneError(f"{src}: {exc}") from None
+
+
+def _camera(d: Any, src: str) -> PerspectiveCamera:
+    allowed = {"type", "fov", "fov_axis", "resolution", "to_world", "lens_radius", "focus_distance"}
+    d = _keys(d, allowed, src, "camera", ("type",))
+    if d["type"] not in ("perspective", "thinlens"):
+        raise _fail(src, "camera.type", f"unknown camera {d['type']!r}; known: perspective, thinlens")
+    res = d.get("resolution", [512, 512])
+    if not isinstance(res, list) or len(res) != 2:
+        raise _fail(src, "camera.resolution", f"expected [width, height], got {res!r}")
+    width, height = (_int(v, src, f"camera.resolution[{i}]", 1) for i, v in enumerate(res))
+    fov = _num(d.get("fov", 40.0), src, "camera.fov", 1e-3, 179.0)
+    axis = d.get("fov_axis", "x")
+    if axis not in ("x", "y"):
+        raise _fail(src, "camera.fov_axis", f"{axis!r} is not one of x, y")
+    m = _transform(d.get("to_world", [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]), src, "camera.to_world")
+    lens = _num(d.get("lens_radius", 0.0), src, "camera.lens_radius", 0.0)
+    focus = _num(d.get("focus_distance", 1.0), src, "camera.focus_distance", 1e-9)
+    return PerspectiveCamera(m, fov, width, height, fov_axis=axis, lens_radius=lens, focus_distance=focus)
+
+
+def _render_options(d: Any, src: str) -> dict[str, Any]:
+    d = _keys(d, {"integrator", "spp", "max_depth", "sampler", "seed"}, src, "render")
+    out = {
+        "integrator": d.get("integrator", "path"),
+        "spp": _int(d.get("spp", 16), src, "render.spp", 1),
+        "max_depth": d.get("max_depth", 8),
+        "sampler": d.get("sampler", "independent"),
+        "seed": _int(d.get("seed", 0), src, "render.seed", 0),
+    }
+    if out["integrator"] not in INTEGRATOR_NAMES:
+        raise _fail(
+            src, "render.integrator", f"unknown integrator {out['integrator']!r}; known: {', '.join(INTEGRATOR_NAMES)}"
+        )
+    if out["sampler"] not in SAMPLER_NAMES:
+        raise _fail(src, "render.sampler", f"unknown sampler {out['sampler']!r}; known: {', '.join(SAMPLER_NAMES)}")
+    md = out["max_depth"]
+    if isinstance(md, bool) or not isinstance(md, int) or (md < 1 and md != -1):
+        raise _fail(src, "render.max_depth", f"expected an integer >= 1 or -1 (unbounded), got {md!r}")
+    return out
+
+
+def _rectangle() -> tuple[torch.Tensor, torch.Tensor]:
+    v = torch.tensor([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=torch.float64)
+    return v, torch.tensor([[0, 1, 2], [0, 2, 3]])
+
+
+def _cube() -> tuple[torch.Tensor, torch.Tensor]:
+    verts, faces = [], []
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            r, u = [(axis + 1) % 3, (axis + 2) % 3]
+            base = len(verts)
+            for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+                p = [0.0, 0.0, 0.0]
+                p[axis], p[r], p[u] = sign, a * sign, b
+                verts.append(p)
+            faces += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
+    return torch.tensor(verts, dtype=torch.float64), torch.tensor(faces)
+
+
+def _disk(segments: int) -> tuple[torch.Tensor, torch.Tensor]:
+    phi = torch.arange(segments, dtype=torch.float64) * (2 * math.pi / segments)
+    ring = torch.stack([torch.cos(phi), torch.sin(phi), torch.zeros_like(phi)], 1)
+    v = torch.cat([torch.zeros(1, 3, dtype=torch.float64), ring])
+    i = torch.arange(segments)
+    return v, torch.stack([torch.zeros_like(i), 1 + i, 1 + (i + 1) % segments], 1)
+
+
+def _mesh_file(
+    d: dict[str, Any], src: str, path: str, base: Path
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+    import trimesh
+
+    if "filename" not in d or not isinstance(d["filename"], str):
+        raise _fail(src, f"{path}.filename", "a mesh shape needs a filename")
+    file = Path(d["filename"])
+    file = file if file.is_absolute() else base / file
+    if not file.is_file():
+        raise _fail(src, f"{path}.filename", f"mesh file not found: {file}")
+    try:
+        mesh = trimesh.load(file, force="mesh", process=False)
+    except Exception as exc:
+        raise _fail(src, f"{path}.filename", f"trimesh could not read {file} ({exc})") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise _fail(src, f"{path}.filename", f"{file} holds no triangles")
+    v = torch.as_tensor(mesh.vertices.copy(), dtype=torch.float64)
+    if not bool(torch.isfinite(v).all()):
+        raise _fail(src, f"{path}.filename", f"{file} has non-finite vertex coordinates")
+    normals = None
+    if not d.get("face_normals", False) and "vertex_normals" in mesh._cache:
+        normals = torch.as_tensor(mesh.vertex_normals.copy(), dtype=torch.float64)
+    return v, torch.as_tensor(mesh.faces.copy()), normals
+
+
+def _material(x: Any, materials: dict[str, MaterialSpec], src: str, path: str) -> MaterialSpec:
+    if isinstance(x, str):
+        if x not in materials:
+            known = ", ".join(sorted(materials)) or "none defined"
+            raise _fail(src, path, f"unknown material name {x!r}; defined materials: {known}")
+        return materials[x]
+    try:
+        return parse_material(x, path)
+    except SpecError as exc:
+        raise SceneError(f"{src}: {exc}") from None
+
+
+def _add_shape(scene: Scene, d: Any, i: int, materials: dict[str, MaterialSpec], src: str, base: Path) -> None:
+    path = f"shapes[{i}]"
+    if not isinstance(d, dict) or "type" not in d:
+        raise _fail(src, path, f"a shape is a table with a 'type' (one of {', '.join(SHAPE_TYPES)})")
+    kind = d["type"]
+    common = {"type", "to_world", "material", "emitter", "name"}
+    extra = {
+        "sphere": {"center", "radius"},
+        "disk": {"segments"},
+        "rectangle": set(),
+        "cube": set(),
+    }.get(kind, {"filename", "face_normals"})
+    if kind not in SHAPE_TYPES:
+        raise _fail(src, f"{path}.type", f"unknown shape {kind!r}; known: {', '.join(SHAPE_TYPES)}")
+    _keys(d, common | extra, src, path)
+    m = _transform(d.get("to_world", [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]), src, f"{path}.to_world")
+    name = d.get("name", f"{kind} {i}")
+    mat = _material(d.get("material", DEFAULT_MATERIAL), materials, src, f"{path}.material")
+    emitter = None
+    if "emitter" in d:
+        try:
+            emitter = parse_emitter(d["emitter"], f"{path}.emitter", allowed=("area",))
+        except SpecError as exc:
+            raise SceneError(f"{src}: {exc}") from None
+    if kind == "sphere":
+        c = d.get("center", [0.0, 0.0, 0.0])
+        if not isinstance(c, list) or len(c) != 3:
+            raise _fail(src, f"{path}.center", f"expected [x, y, z], got {c!r}")
+        center = torch.tensor([_num(v, src, f"{path}.center") for v in c] + [1.0], dtype=torch.float64)
+        radius = _num(d.get("radius", 1.0), src, f"{path}.radius", 0.0)
+        lin = m[:3, :3]
+        s = torch.linalg.svdvals(lin)
+        if float(s.max() - s.min()) > 1e-9 * float(s.max()):
+            raise _fail(src, f"{path}.to_world", "a sphere's transform may only rotate, translate and scale uniformly")
+        if radius <= 0:
+            raise _fail(src, f"{path}.radius", f"must be > 0, got {radius}")
+        scene.add_sphere((m @ center)[:3], radius * float(s[0]), name=name, material=mat, emitter=emitter)
+    else:
+        normals = None
+        if kind in MESH_TYPES:
+            v, f, normals = _mesh_file(d, src, path, base)
+        elif kind == "rectangle":
+            v, f = _rectangle()
+        elif kind == "cube":
+            v, f = _cube()
+        else:
+            v, f = _disk(_int(d.get("segments", 64), src, f"{path}.segments", 3))
+        v = v @ m[:3, :3].T + m[:3, 3]
+        if normals is not None:
+            normals = normals @ torch.linalg.inv(m[:3, :3])  # inverse transpose, applied to row vectors
+        scene.add_mesh(v, f, normals, name=name, material=mat, emitter=emitter)
+
+
+def load_scene(source: str | Path | dict[str, Any], **overrides: Any) -> Scene:
+    """Load a scene from a dict, a .json or .toml file (native format) or a Mitsuba 3 .xml file.
+
+    Args:
+        source: a path, or a dict in the native format (paths in it are relative to the current folder).
+        **overrides: values replacing those of the description before validation: shortcuts
+            (``spp``, ``max_depth``, ``integrator``, ``sampler``, ``seed``, ``resolution``, ``fov``) or
+            key paths (``**{"camera.fov": 30}``); for .xml files other names set Mitsuba ``$defaults``.
+
+    Returns:
+        A :class:`~torchrt.scene.Scene` with ``camera``, ``render_options``, ``materials`` (one per
+        shape), ``shape_emitters`` (an area :class:`EmitterSpec` or None per shape), ``emitters``
+        (the scene-level ones) and ``source``.
+
+    Raises:
+        SceneError: naming the file, the key path and what is allowed.
+
+    Example:
+        >>> scene = load_scene({"camera": {"type": "perspective"}, "shapes": [{"type": "sphere"}]}, spp=4)
+        >>> scene.render_options["spp"], scene.num_spheres
+        (4, 1)
+    """
+    overrides = dict(overrides)
+    if isinstance(source, dict):
+        desc, src, base = copy.deepcopy(source), "<dict>", Path.cwd()
+    else:
+        path = Path(source)
+        desc, src, base = _read(path, overrides), str(path), path.resolve().parent
+    if not isinstance(desc, dict):
+        raise SceneError(f"{src}: the top level must be a table (dict)")
+    _apply_overrides(desc, overrides, src)
+    _keys(desc, {"camera", "render", "materials", "shapes", "emitters"}, src, "")
+    scene = Scene()
+    scene.source = src
+    scene.camera = _camera(desc.get("camera", {"type": "perspective"}), src)
+    scene.render_options = _render_options(desc.get("render", {}), src)
+    materials: dict[str, MaterialSpec] = {}
+    table = desc.get("materials", {})
+    if not isinstance(table, dict):
+        raise _fail(src, "materials", "expected a table of named materials")
+    for name, m in table.items():
+        materials[name] = _material(m, materials, src, f"materials.{name}")
+    shapes = desc.get("shapes", [])
+    if not isinstance(shapes, list):
+        raise _fail(src, "shapes", "expected a list of shapes")
+    for i, s in enumerate(shapes):
+        _add_shape(scene, s, i, materials, src, base)
+    emitters: list[EmitterSpec] = []
+    lights = desc.get("emitters", [])
+    if not isinstance(lights, list):
+        raise _fail(src, "emitters", "expected a list of emitters")
+    for i, e in enumerate(lights):
+        try:
+            spec = parse_emitter(e, f"emitters[{i}]")
+        except SpecError as exc:
+            raise SceneError(f"{src}: {exc}") from None
+        if spec.type == "envmap":
+            file = Path(spec.params["filename"])
+            file = file if file.is_absolute() else base / file
+            if not file.is_file():
+                raise _fail(src, f"emitters[{i}].filename", f"environment map not found: {file}")
+            spec.params["filename"] = str(file)
+            if spec.params["to_world"] is not None:
+                spec.params["to_world"] = _transform(spec.params["to_world"], src, f"emitters[{i}].to_world")
+        emitters.append(spec)
+    scene.emitters = emitters
+    if not shapes and not emitters:
+        warnings.warn(f"{src}: the scene has no shapes and no emitters", stacklevel=2)
+    return scene

@@ -1,0 +1,245 @@
+"""Validated descriptions of materials and emitters, parsed from scene files.
+
+The BSDFs and lights that evaluate them arrive with the path tracer; this module fixes their
+parameters, defaults and error messages now, so that every scene file is checked at load time.
+Parameter names follow Mitsuba 3's plugins.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+
+__all__ = ["IOR", "METALS", "EmitterSpec", "MaterialSpec", "SpecError", "parse_emitter", "parse_material"]
+
+
+class SpecError(ValueError):
+    """Raised with a message that starts with the key path of the bad value."""
+
+
+#: Named indices of refraction (Mitsuba 3's table, subset).
+IOR = {
+    "vacuum": 1.0, "air": 1.000277, "bk7": 1.5046, "glass": 1.5046, "water": 1.3330, "water ice": 1.31,
+    "fused quartz": 1.458, "pyrex": 1.470, "acrylic glass": 1.49, "polypropylene": 1.49, "diamond": 2.419,
+    "ethanol": 1.361, "sodium chloride": 1.544,
+}  # fmt: skip
+
+#: RGB fits of conductor eta and k for named metals (``none``: a perfect mirror).
+METALS = {
+    "Au": ((0.143, 0.374, 1.442), (3.983, 2.385, 1.603)),
+    "Ag": ((0.155, 0.117, 0.138), (4.828, 3.122, 2.147)),
+    "Cu": ((0.200, 0.924, 1.102), (3.912, 2.452, 2.142)),
+    "Al": ((1.657, 0.880, 0.521), (9.224, 6.270, 4.837)),
+}
+
+_DISTRIBUTIONS = ("ggx", "beckmann")
+
+
+@dataclass(frozen=True)
+class MaterialSpec:
+    """A material: its Mitsuba type name and resolved parameters (colours as (3,) float tensors).
+
+    Attributes:
+        type: one of :data:`MATERIAL_TYPES`.
+        params: resolved parameters with defaults filled in.
+        albedo: (3,) preview colour (diffuse reflectance, or normal-incidence reflectance).
+    """
+
+    type: str
+    params: dict[str, Any] = field(default_factory=dict)
+    albedo: torch.Tensor = field(default_factory=lambda: torch.full((3,), 0.5))
+
+
+@dataclass(frozen=True)
+class EmitterSpec:
+    """An emitter: ``area`` (on a shape), ``point``, ``constant`` or ``envmap``, with parameters."""
+
+    type: str
+    params: dict[str, Any] = field(default_factory=dict)
+
+
+def _color(x: Any, what: str) -> torch.Tensor:
+    if isinstance(x, bool) or not (isinstance(x, int | float) or (isinstance(x, list | tuple) and len(x) == 3)):
+        raise SpecError(f"{what}: expected a number or [r, g, b], got {x!r}")
+    try:
+        t = torch.tensor([float(x)] * 3 if isinstance(x, int | float) else [float(v) for v in x])
+    except (TypeError, ValueError):
+        raise SpecError(f"{what}: expected a number or [r, g, b], got {x!r}") from None
+    if not bool(torch.isfinite(t).all()) or bool((t < 0).any()):
+        raise SpecError(f"{what}: colour values must be finite and >= 0, got {x!r}")
+    return t
+
+
+def _number(x: Any, what: str, lo: float = -math.inf, hi: float = math.inf) -> float:
+    if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x) or not lo <= x <= hi:
+        raise SpecError(f"{what}: expected a number in [{lo}, {hi}], got {x!r}")
+    return float(x)
+
+
+def _ior(x: Any, what: str) -> float:
+    if isinstance(x, str):
+        if x not in IOR:
+            raise SpecError(f"{what}: unknown IOR name {x!r}; known: {', '.join(sorted(IOR))}")
+        return IOR[x]
+    return _number(x, what, 1.0, 10.0)
+
+
+def _check_keys(d: dict[str, Any], allowed: set[str], what: str) -> None:
+    extra = sorted(set(d) - allowed - {"type"})
+    if extra:
+        raise SpecError(
+            f"{what}.{extra[0]}: unknown key for type {d.get('type')!r}; allowed: {', '.join(sorted(allowed))}"
+        )
+
+
+def _rough(d: dict[str, Any], what: str, out: dict[str, Any]) -> None:
+    out["alpha"] = _number(d.get("alpha", 0.1), f"{what}.alpha", 0.0, 1.0)
+    dist = d.get("distribution", "ggx")
+    if dist not in _DISTRIBUTIONS:
+        raise SpecError(f"{what}.distribution: {dist!r} is not one of {', '.join(_DISTRIBUTIONS)}")
+    out["distribution"] = dist
+
+
+def _conductor(d: dict[str, Any], what: str, rough: bool) -> MaterialSpec:
+    _check_keys(
+        d, {"material", "eta", "k", "specular_reflectance"} | ({"alpha", "distribution"} if rough else set()), what
+    )
+    out: dict[str, Any] = {}
+    if "eta" in d or "k" in d:
+        if "material" in d:
+            raise SpecError(f"{what}: give either 'material' or 'eta' and 'k', not both")
+        out["eta"], out["k"] = _color(d.get("eta", 0.0), f"{what}.eta"), _color(d.get("k", 1.0), f"{what}.k")
+    else:
+        name = d.get("material", "none")
+        if name != "none" and name not in METALS:
+            raise SpecError(f"{what}.material: unknown metal {name!r}; known: none, {', '.join(sorted(METALS))}")
+        out["material"] = name
+        if name != "none":
+            out["eta"], out["k"] = torch.tensor(METALS[name][0]), torch.tensor(METALS[name][1])
+    out["specular_reflectance"] = _color(d.get("specular_reflectance", 1.0), f"{what}.specular_reflectance")
+    if rough:
+        _rough(d, what, out)
+    if "eta" in out:
+        eta, k = out["eta"], out["k"]
+        albedo = ((eta - 1) ** 2 + k**2) / ((eta + 1) ** 2 + k**2)
+    else:
+        albedo = torch.ones(3)
+    return MaterialSpec("roughconductor" if rough else "conductor", out, albedo * out["specular_reflectance"])
+
+
+def _dielectric(d: dict[str, Any], what: str, rough: bool) -> MaterialSpec:
+    _check_keys(d, {"int_ior", "ext_ior"} | ({"alpha", "distribution"} if rough else set()), what)
+    out = {
+        "int_ior": _ior(d.get("int_ior", "bk7"), f"{what}.int_ior"),
+        "ext_ior": _ior(d.get("ext_ior", "air"), f"{what}.ext_ior"),
+    }
+    if rough:
+        _rough(d, what, out)
+    return MaterialSpec("roughdielectric" if rough else "dielectric", out, torch.full((3,), 0.9))
+
+
+def _plastic(d: dict[str, Any], what: str, rough: bool) -> MaterialSpec:
+    _check_keys(
+        d, {"diffuse_reflectance", "int_ior", "ext_ior"} | ({"alpha", "distribution"} if rough else set()), what
+    )
+    out: dict[str, Any] = {
+        "diffuse_reflectance": _color(d.get("diffuse_reflectance", 0.5), f"{what}.diffuse_reflectance"),
+        "int_ior": _ior(d.get("int_ior", 1.49), f"{what}.int_ior"),
+        "ext_ior": _ior(d.get("ext_ior", "air"), f"{what}.ext_ior"),
+    }
+    if rough:
+        _rough(d, what, out)
+    return MaterialSpec("roughplastic" if rough else "plastic", out, out["diffuse_reflectance"])
+
+
+def _diffuse(d: dict[str, Any], what: str) -> MaterialSpec:
+    _check_keys(d, {"reflectance"}, what)
+    r = _color(d.get("reflectance", 0.5), f"{what}.reflectance")
+    if bool((r > 1).any()):
+        raise SpecError(f"{what}.reflectance: must be <= 1 (energy conservation), got {r.tolist()}")
+    return MaterialSpec("diffuse", {"reflectance": r}, r)
+
+
+def _mirror(d: dict[str, Any], what: str) -> MaterialSpec:
+    _check_keys(d, set(), what)
+    return MaterialSpec("conductor", {"material": "none", "specular_reflectance": torch.ones(3)}, torch.ones(3))
+
+
+def _twosided(d: dict[str, Any], what: str) -> MaterialSpec:
+    _check_keys(d, {"bsdf"}, what)
+    if "bsdf" not in d:
+        raise SpecError(f"{what}.bsdf: a twosided material needs the material it wraps")
+    inner = parse_material(d["bsdf"], f"{what}.bsdf")
+    if inner.type == "twosided":
+        raise SpecError(f"{what}.bsdf: twosided cannot wrap twosided")
+    return MaterialSpec("twosided", {"bsdf": inner}, inner.albedo)
+
+
+_MATERIALS = {
+    "diffuse": _diffuse,
+    "conductor": lambda d, w: _conductor(d, w, False),
+    "roughconductor": lambda d, w: _conductor(d, w, True),
+    "dielectric": lambda d, w: _dielectric(d, w, False),
+    "roughdielectric": lambda d, w: _dielectric(d, w, True),
+    "plastic": lambda d, w: _plastic(d, w, False),
+    "roughplastic": lambda d, w: _plastic(d, w, True),
+    "mirror": _mirror,
+    "twosided": _twosided,
+}
+MATERIAL_TYPES = tuple(_MATERIALS)
+
+
+def parse_material(d: Any, what: str) -> MaterialSpec:
+    """Validate a material dict (see docs/scene-format.md); ``what`` is its key path for messages.
+
+    Example:
+        >>> parse_material({"type": "diffuse", "reflectance": [0.2, 0.4, 0.6]}, "materials.red").albedo.tolist()
+        [0.20000000298023224, 0.4000000059604645, 0.6000000238418579]
+    """
+    if not isinstance(d, dict) or "type" not in d:
+        raise SpecError(f"{what}: a material is a dict with a 'type' (one of {', '.join(MATERIAL_TYPES)})")
+    if d["type"] not in _MATERIALS:
+        raise SpecError(f"{what}.type: unknown material {d['type']!r}; known: {', '.join(MATERIAL_TYPES)}")
+    return _MATERIALS[d["type"]](d, what)
+
+
+_EMITTER_KEYS = {
+    "area": {"radiance"},
+    "point": {"position", "intensity"},
+    "constant": {"radiance"},
+    "envmap": {"filename", "scale", "to_world"},
+}
+
+
+def parse_emitter(d: Any, what: str, allowed: tuple[str, ...] = ("point", "constant", "envmap")) -> EmitterSpec:
+    """Validate an emitter dict; ``allowed`` restricts the types (``area`` only on shapes).
+
+    The ``envmap`` file is checked for existence here; its pixels are read when lights are built.
+    """
+    if not isinstance(d, dict) or "type" not in d:
+        raise SpecError(f"{what}: an emitter is a dict with a 'type' (one of {', '.join(allowed)})")
+    kind = d["type"]
+    if kind not in allowed:
+        raise SpecError(f"{what}.type: {kind!r} is not allowed here; allowed: {', '.join(allowed)}")
+    _check_keys(d, _EMITTER_KEYS[kind], what)
+    out: dict[str, Any] = {}
+    if kind in ("area", "constant"):
+        out["radiance"] = _color(d.get("radiance", 1.0), f"{what}.radiance")
+    elif kind == "point":
+        if "position" not in d:
+            raise SpecError(f"{what}.position: a point light needs a position")
+        pos = d["position"]
+        if not isinstance(pos, list | tuple) or len(pos) != 3:
+            raise SpecError(f"{what}.position: expected [x, y, z], got {pos!r}")
+        out["position"] = torch.tensor([_number(v, f"{what}.position") for v in pos], dtype=torch.float64)
+        out["intensity"] = _color(d.get("intensity", 1.0), f"{what}.intensity")
+    else:
+        if "filename" not in d or not isinstance(d["filename"], str):
+            raise SpecError(f"{what}.filename: an envmap needs a filename (.exr or .hdr)")
+        out["filename"] = d["filename"]
+        out["scale"] = _number(d.get("scale", 1.0), f"{what}.scale", 0.0)
+        out["to_world"] = d.get("to_world")
+    return EmitterSpec(kind, out)

@@ -1,0 +1,140 @@
+"""4x4 transforms from scene descriptions: matrices or ordered lists of operations.
+
+A list ``[A, B]`` means "A, then B", i.e. the matrix ``B @ A`` (Mitsuba's order inside
+``<transform>``). Rotations are by ``angle`` degrees about ``axis`` (right-handed, Rodrigues).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import torch
+
+from torchrt.camera.perspective import look_at
+
+__all__ = ["TransformError", "parse_transform", "rotation", "scaling", "translation"]
+
+F64 = torch.float64
+
+
+class TransformError(ValueError):
+    """A transform description is malformed; the message names the offending part."""
+
+
+def translation(v: Sequence[float]) -> torch.Tensor:
+    """(4,4) translation by ``v``."""
+    m = torch.eye(4, dtype=F64)
+    m[:3, 3] = torch.as_tensor(v, dtype=F64)
+    return m
+
+
+def scaling(s: float | Sequence[float]) -> torch.Tensor:
+    """(4,4) scale by a number or by ``(sx, sy, sz)``."""
+    v = torch.as_tensor(s, dtype=F64).expand(3) if not isinstance(s, Sequence) else torch.as_tensor(s, dtype=F64)
+    return torch.diag(torch.cat([v, torch.ones(1, dtype=F64)]))
+
+
+def rotation(axis: Sequence[float], angle_deg: float) -> torch.Tensor:
+    """(4,4) right-handed rotation by ``angle_deg`` degrees about ``axis`` (Rodrigues' formula).
+
+    Example:
+        >>> r = rotation([0, 0, 1], 90)
+        >>> [round(x, 6) for x in (r[:3, :3] @ torch.tensor([1.0, 0, 0], dtype=torch.float64)).tolist()]
+        [0.0, 1.0, 0.0]
+    """
+    a = torch.as_tensor(axis, dtype=F64)
+    if float(a.norm()) == 0:
+        raise TransformError("rotate: axis is zero")
+    x, y, z = (a / a.norm()).tolist()
+    t = math.radians(angle_deg)
+    c, s = math.cos(t), math.sin(t)
+    m = torch.eye(4, dtype=F64)
+    m[:3, :3] = torch.tensor(
+        [
+            [c + x * x * (1 - c), x * y * (1 - c) - z * s, x * z * (1 - c) + y * s],
+            [y * x * (1 - c) + z * s, c + y * y * (1 - c), y * z * (1 - c) - x * s],
+            [z * x * (1 - c) - y * s, z * y * (1 - c) + x * s, c + z * z * (1 - c)],
+        ],
+        dtype=F64,
+    )
+    return m
+
+
+def _vec(x: Any, n: int, what: str) -> list[float]:
+    if isinstance(x, int | float) and not isinstance(x, bool):
+        return [float(x)] * n
+    if not isinstance(x, Sequence) or isinstance(x, str) or len(x) != n:
+        raise TransformError(f"{what}: expected {n} numbers, got {x!r}")
+    try:
+        out = [float(v) for v in x]
+    except (TypeError, ValueError):
+        raise TransformError(f"{what}: expected {n} numbers, got {x!r}") from None
+    if not all(math.isfinite(v) for v in out):
+        raise TransformError(f"{what}: non-finite value in {x!r}")
+    return out
+
+
+def _matrix(x: Any, what: str) -> torch.Tensor:
+    if not isinstance(x, Sequence) or len(x) != 4:
+        raise TransformError(f"{what}: a matrix must be 4 rows of 4 numbers")
+    return torch.tensor([_vec(row, 4, f"{what} row {i}") for i, row in enumerate(x)], dtype=F64)
+
+
+def _lookat(x: Any, what: str) -> torch.Tensor:
+    if not isinstance(x, dict) or set(x) - {"origin", "target", "up"} or not {"origin", "target"} <= set(x):
+        raise TransformError(f"{what}: lookat needs 'origin' and 'target' (and optional 'up')")
+    o, t = _vec(x["origin"], 3, f"{what}.origin"), _vec(x["target"], 3, f"{what}.target")
+    up = _vec(x.get("up", [0, 1, 0]), 3, f"{what}.up")
+    try:
+        return look_at(torch.tensor(o, dtype=F64), torch.tensor(t, dtype=F64), torch.tensor(up, dtype=F64))
+    except ValueError as exc:
+        raise TransformError(f"{what}: {exc}") from None
+
+
+def _rotate(x: Any, what: str) -> torch.Tensor:
+    if not isinstance(x, dict) or set(x) != {"axis", "angle"}:
+        raise TransformError(f"{what}: rotate needs {{'axis': [x, y, z], 'angle': degrees}}")
+    return rotation(_vec(x["axis"], 3, f"{what}.axis"), _vec([x["angle"]], 1, f"{what}.angle")[0])
+
+
+_OPS: dict[str, Callable[[Any, str], torch.Tensor]] = {
+    "translate": lambda x, w: translation(_vec(x, 3, w)),
+    "scale": lambda x, w: scaling(_vec(x, 3, w)),
+    "rotate": _rotate,
+    "matrix": _matrix,
+    "lookat": _lookat,
+}
+
+
+def parse_transform(x: Any, what: str = "to_world") -> torch.Tensor:
+    """A (4,4) float64 matrix from a 4x4 nested list or an ordered list of operations.
+
+    Raises:
+        TransformError: naming ``what`` (the key path) and the operation at fault.
+
+    Example:
+        >>> m = parse_transform([{"scale": 2}, {"translate": [1, 0, 0]}])
+        >>> m[:3, 3].tolist(), m[0, 0].item()
+        ([1.0, 0.0, 0.0], 2.0)
+    """
+    if (
+        isinstance(x, Sequence)
+        and len(x) == 4
+        and all(isinstance(r, Sequence) and not isinstance(r, str | dict) for r in x)
+    ):
+        return _matrix(x, what)
+    if isinstance(x, dict):
+        x = [x]
+    if not isinstance(x, Sequence) or isinstance(x, str):
+        raise TransformError(f"{what}: expected a 4x4 matrix or a list of operations, got {x!r}")
+    m = torch.eye(4, dtype=F64)
+    for i, op in enumerate(x):
+        if not isinstance(op, dict) or len(op) != 1:
+            raise TransformError(f"{what}[{i}]: each operation is a dict with one key of {sorted(_OPS)}")
+        ((name, arg),) = op.items()
+        if name not in _OPS:
+            raise TransformError(f"{what}[{i}]: unknown operation {name!r}; known: {', '.join(sorted(_OPS))}")
+        m = _OPS[name](arg, f"{what}[{i}].{name}") @ m
+    return m

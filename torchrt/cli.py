@@ -42,6 +42,7 @@ def _parse_resolution(text: str | None) -> tuple[int, int] | None:
 
 def _load(scene_arg: str, resolution: tuple[int, int] | None, overrides: dict[str, Any], device: str):
     from torchrt.demo import demo_scene, mesh_scene
+    from torchrt.scene.builtin import builtin_names, load_builtin
     from torchrt.scene.loader import load_scene
     from torchrt.scene.scene import SceneError
 
@@ -50,6 +51,13 @@ def _load(scene_arg: str, resolution: tuple[int, int] | None, overrides: dict[st
         if overrides:
             raise ValueError("--set applies to scene files, not to the built-in demo")
         return demo_scene(w, h, device)
+    name, _, count = scene_arg.partition(":")
+    if name in builtin_names() and not Path(scene_arg).exists():
+        if resolution is not None:
+            overrides = {**overrides, "resolution": resolution}
+        if count:
+            overrides = {**overrides, "count": int(count)}
+        return load_builtin(name, **overrides)
     path = Path(scene_arg)
     suffix = path.suffix.lower()
     if suffix in MESH_SUFFIXES:
@@ -59,8 +67,8 @@ def _load(scene_arg: str, resolution: tuple[int, int] | None, overrides: dict[st
             overrides = {**overrides, "resolution": resolution}
         return load_scene(path, **overrides)
     raise SceneError(
-        f"{scene_arg}: not a scene torchrt can load; use 'demo', a scene file ({' '.join(SCENE_SUFFIXES)}) "
-        f"or a mesh file ({' '.join(MESH_SUFFIXES)})"
+        f"{scene_arg}: not a scene torchrt can load; use 'demo', a built-in scene ({', '.join(builtin_names())}), "
+        f"a scene file ({' '.join(SCENE_SUFFIXES)}) or a mesh file ({' '.join(MESH_SUFFIXES)})"
     )
 
 
@@ -97,7 +105,8 @@ def _render(args: argparse.Namespace) -> int:
     if out_path and out_path.suffix.lower() == ".exr":
         from torchrt.io.exr import write_exr
 
-        meta = {"spp": spp, "seed": seed, "integrator": integrator, "sampler": args.sampler, "scene": args.scene}
+        meta = {"spp": int(spp), "seed": str(seed), "integrator": integrator, "sampler": str(args.sampler)}
+        meta["scene"] = str(args.scene)
         written.append(write_exr(out_path, out, metadata=meta))
     elif out_path:
         written.append(write_png(out_path, color))
@@ -140,7 +149,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="torchrt", description="A path tracer in PyTorch tensor code.")
     sub = ap.add_subparsers(dest="command", required=True)
     r = sub.add_parser("render", help="render a scene to an image")
-    r.add_argument("scene", help="'demo' (built-in), a scene file (.json .toml .xml) or a mesh file")
+    r.add_argument(
+        "scene", help="'demo', a built-in scene name (many_lights:N), a scene file (.json .toml .xml) or a mesh file"
+    )
     r.add_argument("-o", "--output", type=Path, help="output image: .exr (every channel) or .png")
     r.add_argument("--png", type=Path, help="PNG preview path")
     r.add_argument("--spp", type=int, help="samples per pixel (default: the scene's, else 4)")

@@ -108,5 +108,15 @@ def test_cli_scene_file_with_overrides(tmp_path, capsys):
     assert main(["info", str(cornell)]) == 0
     info = capsys.readouterr().out
     assert "left wall (red): material diffuse" in info and "emits [17.0, 12.0, 4.0]" in info
+    exr = tmp_path / "c.exr"
+    assert main(["render", str(cornell), "--resolution", "8x6", "--spp", "2", "-o", str(exr)]) == 0
+    from torchrt.io.exr import read_exr, read_exr_metadata
+
+    channels = read_exr(exr)
+    assert {"color", "albedo", "normal", "depth", "mesh_id", "emission", "spp"} <= set(channels)
+    assert channels["color"].shape == (1, 3, 6, 8)
+    meta = read_exr_metadata(exr)
+    assert meta["spp"] == 2 and meta["integrator"] == "eyelight" and meta["scene"] == str(cornell)
+    capsys.readouterr()
     assert main(["render", str(cornell), "--set", "render.spp=0"]) == 2
     assert "render.spp: expected an integer >= 1" in capsys.readouterr().err

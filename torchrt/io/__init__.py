@@ -1,5 +1,6 @@
-"""Image output: PNG previews now; multi-layer EXR arrives with the scene-file issue."""
+"""Image output: PNG previews and multi-layer float32 EXR files of render outputs."""
 
+from torchrt.io.exr import EXR_CHANNELS, read_exr, read_exr_metadata, write_exr
 from torchrt.io.png import linear_to_srgb, write_png
 
-__all__ = ["linear_to_srgb", "write_png"]
+__all__ = ["EXR_CHANNELS", "linear_to_srgb", "read_exr", "read_exr_metadata", "write_exr", "write_png"]

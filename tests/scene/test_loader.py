@@ -86,7 +86,7 @@ def test_mesh_file_relative_to_scene(tmp_path):
         ('{"camera": {"type": "perspective"},}', r"bad\.json: malformed JSON at line 1"),
         (
             '{"camera": {"type": "perspective"}, "lights": []}',
-            r"bad\.json: lights: unknown key; allowed: camera, emitters",
+            r"bad\.json: lights: unknown key; allowed: animation, camera, emitters",
         ),
         ('{"camera": {"fov": 40}}', r"camera\.type: missing required key"),
         ('{"camera": {"type": "orthographic"}}', r"camera\.type: unknown camera 'orthographic'; known: perspective"),
@@ -177,3 +177,85 @@ def test_materials_resolved_with_defaults():
     assert default.type == "diffuse" and default.albedo.tolist() == [0.5, 0.5, 0.5]
     assert scene.num_triangles == 12 + 64 + 2
     assert not math.isnan(float(scene.bounds()[1].sum()))
+
+
+def test_mitsuba_xml_cornell_equals_native():
+    native = load_scene(CORNELL).build()
+    xml = load_scene(ROOT / "scenes" / "cornell_box.xml").build()
+    assert xml.shape_names == native.shape_names
+    torch.testing.assert_close(xml._tri, native._tri, atol=1e-6, rtol=0)
+    torch.testing.assert_close(xml.camera.world_from_camera, native.camera.world_from_camera)
+    assert (xml.camera.width, xml.camera.height, xml.camera.fov) == (256, 256, native.camera.fov)
+    assert xml.render_options == native.render_options
+    for a, b in zip(xml.materials, native.materials, strict=True):
+        assert a.type == b.type
+        torch.testing.assert_close(a.albedo, b.albedo)
+    light = native.shape_names.index("light")
+    torch.testing.assert_close(
+        xml.shape_emitters[light].params["radiance"], native.shape_emitters[light].params["radiance"]
+    )
+    # $defaults are overridable through load_scene, like mitsuba.load_file(path, spp=...).
+    assert load_scene(ROOT / "scenes" / "cornell_box.xml", res="32").camera.width == 32
+
+
+def test_mitsuba_errors_become_scene_errors(tmp_path):
+    bad = tmp_path / "bad.xml"
+    bad.write_text('<scene version="3.0.0">\n  <medium type="homogeneous"/>\n</scene>\n')
+    with pytest.raises(SceneError, match=r"bad\.xml, line 2: <medium"):
+        load_scene(bad)
+
+
+def _animated(frames=5):
+    return {
+        "camera": {"type": "perspective", "resolution": [16, 16]},
+        "shapes": [{"name": "ball", "type": "sphere", "radius": 0.5}, {"name": "floor", "type": "rectangle"}],
+        "animation": {
+            "frames": frames,
+            "camera": [
+                {"frame": 0, "to_world": [{"lookat": {"origin": [0, 0, -5], "target": [0, 0, 0]}}]},
+                {"frame": frames - 1, "to_world": [{"lookat": {"origin": [5, 0, 0], "target": [0, 0, 0]}}]},
+            ],
+            "shapes": {"ball": [{"frame": 0, "to_world": [{"translate": [0, 0, 0]}]},
+                                {"frame": frames - 1, "to_world": [{"translate": [4, 0, 0]}]}]},
+        },
+    }  # fmt: skip
+
+
+def test_animation_keys_interpolate_and_keep_previous_frame():
+    first = load_scene(_animated(), frame=0)
+    mid = load_scene(_animated(), frame=2)
+    last = load_scene(_animated(), frame=4)
+    assert mid.frames == 5 and mid.frame == 2
+    # The ball moves linearly: centre x = 0, 2, 4; its radius stays.
+    for scene, x in ((first, 0.0), (mid, 2.0), (last, 4.0)):
+        lo, hi = scene.build()._sph_c[0], scene._sph_r[0]
+        assert float(lo[0]) == pytest.approx(x) and float(hi) == pytest.approx(0.5)
+    # prev_from_current maps the ball back by one frame (1 unit); the static floor stays put.
+    p = torch.tensor([2.0, 0, 0, 1], dtype=torch.float64)
+    assert (mid.prev_from_current[0] @ p)[:3].tolist() == pytest.approx([1.0, 0.0, 0.0])
+    assert torch.equal(mid.prev_from_current[1], torch.eye(4, dtype=torch.float64))
+    # Position moves along the chord (lerp); the viewing direction turns by slerp, 45 degrees at the midpoint.
+    m = mid.camera.world_from_camera
+    assert m[:3, 3].tolist() == pytest.approx([2.5, 0.0, -2.5])
+    assert m[:3, 2].tolist() == pytest.approx([-math.sin(math.pi / 4), 0.0, math.cos(math.pi / 4)])
+    torch.testing.assert_close(
+        mid.camera.prev_world_from_camera, load_scene(_animated(), frame=1).camera.world_from_camera
+    )
+    torch.testing.assert_close(first.camera.prev_world_from_camera, first.camera.world_from_camera)
+
+
+def test_animation_errors():
+    with pytest.raises(SceneError, match=r"frame: must be an integer in \[0, 5\), got 5"):
+        load_scene(_animated(), frame=5)
+    bad = _animated()
+    bad["animation"]["shapes"]["moon"] = bad["animation"]["shapes"].pop("ball")
+    with pytest.raises(SceneError, match=r"animation\.shapes\.moon: no shape has this name"):
+        load_scene(bad)
+    bad = _animated()
+    bad["animation"]["camera"][1]["frame"] = 9
+    with pytest.raises(SceneError, match=r"animation\.camera\[1\]\.frame: must be < animation\.frames \(5\)"):
+        load_scene(bad)
+    bad = _animated()
+    bad["animation"]["camera"].reverse()
+    with pytest.raises(SceneError, match="key frames must increase strictly"):
+        load_scene(bad)

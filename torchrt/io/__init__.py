@@ -1,6 +1,6 @@
 """Image output: PNG previews and multi-layer float32 EXR files of render outputs."""
 
 from torchrt.io.exr import EXR_CHANNELS, read_exr, read_exr_metadata, write_exr
-from torchrt.io.png import linear_to_srgb, write_png
+from torchrt.io.png import false_color, linear_to_srgb, write_png
 
-__all__ = ["EXR_CHANNELS", "linear_to_srgb", "read_exr", "read_exr_metadata", "write_exr", "write_png"]
+__all__ = ["EXR_CHANNELS", "false_color", "linear_to_srgb", "read_exr", "read_exr_metadata", "write_exr", "write_png"]

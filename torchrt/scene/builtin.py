@@ -10,11 +10,13 @@ import math
 from pathlib import Path
 from typing import Any
 
+import torch
+
 from torchrt.sampling.hashing import hash_uniform
 from torchrt.scene.loader import load_scene
 from torchrt.scene.scene import Scene, SceneError
 
-__all__ = ["SCENES_DIR", "builtin_names", "load_builtin", "many_lights"]
+__all__ = ["SCENES_DIR", "builtin_names", "load_builtin", "many_lights", "synthetic_sky"]
 
 SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
 GENERATED = ("many_lights",)
@@ -37,8 +39,6 @@ def many_lights(count: int = 1000, seed: int = 0) -> dict[str, Any]:
     """
     if not 1 <= count <= 100_000:
         raise SceneError(f"many_lights: count must be in 1..100000, got {count}")
-    import torch
-
     idx = torch.arange(count)
     side = math.ceil(math.sqrt(count))
     u = [hash_uniform(idx, 0, d, seed).tolist() for d in range(5)]
@@ -62,6 +62,36 @@ def many_lights(count: int = 1000, seed: int = 0) -> dict[str, Any]:
         "render": {"integrator": "direct", "spp": 4},
         "shapes": shapes,
     }  # fmt: skip
+
+
+def synthetic_sky(
+    width: int = 256, height: int = 128, sun_direction: tuple[float, float, float] = (0.4, 0.5, 0.3)
+) -> torch.Tensor:
+    """An HDR sky in latitude-longitude layout: a blue gradient, a bright ground bounce and a small sun.
+
+    Rows go from +y (top) to -y; ``phi`` runs over the columns. The sun is a disk of about 1.5
+    degrees with radiance 50,000, the sky 0.3 to 1.5: the dynamic range that makes environment
+    importance sampling matter (L9).
+
+    Returns:
+        (1,3,H,W) float32 radiance.
+    """
+    theta = (torch.arange(height, dtype=torch.float64) + 0.5) / height * math.pi
+    phi = (torch.arange(width, dtype=torch.float64) + 0.5) / width * 2 * math.pi
+    th, ph = torch.meshgrid(theta, phi, indexing="ij")
+    d = torch.stack([torch.sin(th) * torch.cos(ph), torch.cos(th), torch.sin(th) * torch.sin(ph)], 0)
+    up = d[1].clamp(min=0)
+    sky = torch.stack([0.3 + 0.4 * (1 - up), 0.5 + 0.5 * (1 - up), 0.9 + 0.6 * up], 0)
+    ground = torch.tensor([0.25, 0.22, 0.2], dtype=torch.float64)[:, None, None].expand_as(sky)
+    img = torch.where(d[1:2] >= 0, sky, ground)
+    sun = torch.nn.functional.normalize(torch.tensor(sun_direction, dtype=torch.float64), dim=0)
+    cos_sun = (d * sun[:, None, None]).sum(0)
+    img = (
+        img
+        + torch.where(cos_sun > math.cos(math.radians(1.5)), 50000.0, 0.0)
+        * torch.tensor([1.0, 0.95, 0.85], dtype=torch.float64)[:, None, None]
+    )
+    return img.float()[None]
 
 
 def load_builtin(name: str, **overrides: Any) -> Scene:

@@ -7,6 +7,7 @@ message starts with the file and the key path (``cornell.json: shapes[3].materia
 from __future__ import annotations
 
 import copy
+import itertools
 import json
 import math
 import tomllib
@@ -19,7 +20,7 @@ import torch
 from torchrt.camera.perspective import PerspectiveCamera
 from torchrt.scene.scene import Scene, SceneError
 from torchrt.scene.specs import EmitterSpec, MaterialSpec, SpecError, parse_emitter, parse_material
-from torchrt.scene.transforms import TransformError, parse_transform
+from torchrt.scene.transforms import TransformError, interpolate_transform, parse_transform
 
 __all__ = ["INTEGRATOR_NAMES", "SAMPLER_NAMES", "SHAPE_TYPES", "load_scene"]
 
@@ -27,7 +28,17 @@ MESH_TYPES = ("obj", "ply", "stl", "gltf", "glb", "off", "mesh")
 SHAPE_TYPES = (*MESH_TYPES, "sphere", "rectangle", "cube", "disk")
 #: Names a scene may ask for; torchrt.render says which of them exist in this version.
 INTEGRATOR_NAMES = ("path", "direct", "ao", "gbuffer", "eyelight")
-SAMPLER_NAMES = ("independent", "stratified", "halton", "sobol", "pmj02", "zsobol", "ldsampler", "multijitter")
+SAMPLER_NAMES = (
+    "independent",
+    "stratified",
+    "halton",
+    "sobol",
+    "pmj02",
+    "zsobol",
+    "ldsampler",
+    "multijitter",
+    "orthogonal",
+)
 #: Shortcut overrides of load_scene and their key paths.
 SHORTCUTS = {
     "spp": "render.spp",
@@ -160,6 +171,47 @@ def _render_options(d: Any, src: str) -> dict[str, Any]:
     return out
 
 
+class _Animation:
+    """Keyframed ``to_world`` tracks: the camera's (which replaces its ``to_world``) and shapes' by name.
+
+    A shape's animated transform is applied on top of its own ``to_world``.
+    """
+
+    def __init__(self, d: Any, src: str) -> None:
+        d = _keys(d, {"frames", "camera", "shapes"}, src, "animation", ("frames",))
+        self.frames = _int(d["frames"], src, "animation.frames", 1)
+        self.camera = self._track(d.get("camera"), src, "animation.camera") if "camera" in d else None
+        shapes = d.get("shapes", {})
+        if not isinstance(shapes, dict):
+            raise _fail(src, "animation.shapes", "expected a table from shape name to a list of keys")
+        self.shapes = {name: self._track(keys, src, f"animation.shapes.{name}") for name, keys in shapes.items()}
+
+    def _track(self, keys: Any, src: str, path: str) -> list[tuple[int, torch.Tensor]]:
+        if not isinstance(keys, list) or not keys:
+            raise _fail(src, path, "expected a non-empty list of {frame, to_world} keys")
+        track = []
+        for i, key in enumerate(keys):
+            k = _keys(key, {"frame", "to_world"}, src, f"{path}[{i}]", ("frame", "to_world"))
+            frame = _int(k["frame"], src, f"{path}[{i}].frame", 0)
+            if frame >= self.frames:
+                raise _fail(src, f"{path}[{i}].frame", f"must be < animation.frames ({self.frames}), got {frame}")
+            track.append((frame, _transform(k["to_world"], src, f"{path}[{i}].to_world")))
+        frames = [f for f, _ in track]
+        if frames != sorted(set(frames)):
+            raise _fail(src, path, f"key frames must increase strictly, got {frames}")
+        return track
+
+    @staticmethod
+    def at(track: list[tuple[int, torch.Tensor]], frame: float) -> torch.Tensor:
+        """The track's transform at ``frame``: held before the first and after the last key."""
+        if frame <= track[0][0]:
+            return track[0][1]
+        for (f0, m0), (f1, m1) in itertools.pairwise(track):
+            if frame <= f1:
+                return interpolate_transform(m0, m1, (frame - f0) / (f1 - f0))
+        return track[-1][1]
+
+
 def _rectangle() -> tuple[torch.Tensor, torch.Tensor]:
     v = torch.tensor([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]], dtype=torch.float64)
     return v, torch.tensor([[0, 1, 2], [0, 2, 3]])
@@ -225,7 +277,16 @@ def _material(x: Any, materials: dict[str, MaterialSpec], src: str, path: str) -
         raise SceneError(f"{src}: {exc}") from None
 
 
-def _add_shape(scene: Scene, d: Any, i: int, materials: dict[str, MaterialSpec], src: str, base: Path) -> None:
+def _add_shape(
+    scene: Scene,
+    d: Any,
+    i: int,
+    materials: dict[str, MaterialSpec],
+    src: str,
+    base: Path,
+    anim: _Animation | None,
+    frame: int,
+) -> None:
     path = f"shapes[{i}]"
     if not isinstance(d, dict) or "type" not in d:
         raise _fail(src, path, f"a shape is a table with a 'type' (one of {', '.join(SHAPE_TYPES)})")
@@ -242,6 +303,13 @@ def _add_shape(scene: Scene, d: Any, i: int, materials: dict[str, MaterialSpec],
     _keys(d, common | extra, src, path)
     m = _transform(d.get("to_world", [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]), src, f"{path}.to_world")
     name = d.get("name", f"{kind} {i}")
+    prev_from_current = torch.eye(4, dtype=torch.float64)
+    if anim is not None and name in anim.shapes:
+        track = anim.shapes[name]
+        now, before = _Animation.at(track, frame), _Animation.at(track, max(frame - 1, 0))
+        prev_from_current = before @ torch.linalg.inv(now)
+        m = now @ m
+    scene.prev_from_current.append(prev_from_current)
     mat = _material(d.get("material", DEFAULT_MATERIAL), materials, src, f"{path}.material")
     emitter = None
     if "emitter" in d:
@@ -278,11 +346,13 @@ def _add_shape(scene: Scene, d: Any, i: int, materials: dict[str, MaterialSpec],
         scene.add_mesh(v, f, normals, name=name, material=mat, emitter=emitter)
 
 
-def load_scene(source: str | Path | dict[str, Any], **overrides: Any) -> Scene:
+def load_scene(source: str | Path | dict[str, Any], frame: int = 0, **overrides: Any) -> Scene:
     """Load a scene from a dict, a .json or .toml file (native format) or a Mitsuba 3 .xml file.
 
     Args:
         source: a path, or a dict in the native format (paths in it are relative to the current folder).
+        frame: the animation frame to build (camera and shapes at that frame; the previous frame's
+            transforms are kept for motion vectors).
         **overrides: values replacing those of the description before validation: shortcuts
             (``spp``, ``max_depth``, ``integrator``, ``sampler``, ``seed``, ``resolution``, ``fov``) or
             key paths (``**{"camera.fov": 30}``); for .xml files other names set Mitsuba ``$defaults``.
@@ -290,7 +360,8 @@ def load_scene(source: str | Path | dict[str, Any], **overrides: Any) -> Scene:
     Returns:
         A :class:`~torchrt.scene.Scene` with ``camera``, ``render_options``, ``materials`` (one per
         shape), ``shape_emitters`` (an area :class:`EmitterSpec` or None per shape), ``emitters``
-        (the scene-level ones) and ``source``.
+        (the scene-level ones), ``frames`` (1 without animation), ``frame``, ``prev_from_current``
+        (per shape, (4,4) from this frame's to the previous frame's world position) and ``source``.
 
     Raises:
         SceneError: naming the file, the key path and what is allowed.
@@ -309,10 +380,19 @@ def load_scene(source: str | Path | dict[str, Any], **overrides: Any) -> Scene:
     if not isinstance(desc, dict):
         raise SceneError(f"{src}: the top level must be a table (dict)")
     _apply_overrides(desc, overrides, src)
-    _keys(desc, {"camera", "render", "materials", "shapes", "emitters"}, src, "")
+    _keys(desc, {"camera", "render", "materials", "shapes", "emitters", "animation"}, src, "")
+    anim = _Animation(desc["animation"], src) if "animation" in desc else None
+    frames = anim.frames if anim is not None else 1
+    if isinstance(frame, bool) or not isinstance(frame, int) or not 0 <= frame < frames:
+        raise _fail(src, "frame", f"must be an integer in [0, {frames}), got {frame!r}")
     scene = Scene()
     scene.source = src
+    scene.frames, scene.frame = frames, frame
+    scene.prev_from_current = []
     scene.camera = _camera(desc.get("camera", {"type": "perspective"}), src)
+    if anim is not None and anim.camera is not None:
+        scene.camera.world_from_camera = _Animation.at(anim.camera, frame)
+        scene.camera.prev_world_from_camera = _Animation.at(anim.camera, max(frame - 1, 0))
     scene.render_options = _render_options(desc.get("render", {}), src)
     materials: dict[str, MaterialSpec] = {}
     table = desc.get("materials", {})
@@ -323,8 +403,15 @@ def load_scene(source: str | Path | dict[str, Any], **overrides: Any) -> Scene:
     shapes = desc.get("shapes", [])
     if not isinstance(shapes, list):
         raise _fail(src, "shapes", "expected a list of shapes")
+    names = {s.get("name") for s in shapes if isinstance(s, dict)}
+    if anim is not None:
+        for name in anim.shapes:
+            if name not in names:
+                raise _fail(
+                    src, f"animation.shapes.{name}", f"no shape has this name; shapes: {', '.join(map(str, names))}"
+                )
     for i, s in enumerate(shapes):
-        _add_shape(scene, s, i, materials, src, base)
+        _add_shape(scene, s, i, materials, src, base, anim, frame)
     emitters: list[EmitterSpec] = []
     lights = desc.get("emitters", [])
     if not isinstance(lights, list):

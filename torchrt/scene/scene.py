@@ -98,6 +98,8 @@ class Scene:
         self.emitters: list[Any] = []
         self.render_options: dict[str, Any] = {}
         self.source: str | None = None
+        self.frames, self.frame = 1, 0
+        self.prev_from_current: list[torch.Tensor] = []
 
     # ------------------------------------------------------------------ building
     def add_mesh(

@@ -14,7 +14,14 @@ import torch
 
 from torchrt.camera.perspective import look_at
 
-__all__ = ["TransformError", "parse_transform", "rotation", "scaling", "translation"]
+__all__ = [
+    "TransformError",
+    "interpolate_transform",
+    "parse_transform",
+    "rotation",
+    "scaling",
+    "translation",
+]
 
 F64 = torch.float64
 
@@ -138,3 +145,80 @@ def parse_transform(x: Any, what: str = "to_world") -> torch.Tensor:
             raise TransformError(f"{what}[{i}]: unknown operation {name!r}; known: {', '.join(sorted(_OPS))}")
         m = _OPS[name](arg, f"{what}[{i}].{name}") @ m
     return m
+
+
+def _decompose(m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``M = T R S``: translation (3,), rotation (3,3) and symmetric stretch (3,3), by polar decomposition."""
+    a = m[:3, :3]
+    u, sv, vh = torch.linalg.svd(a)
+    r = u @ vh
+    if float(torch.linalg.det(r)) < 0:  # a reflection: keep it in the stretch, not the rotation
+        u = u.clone()
+        u[:, -1] = -u[:, -1]
+        sv = sv.clone()
+        sv[-1] = -sv[-1]
+        r = u @ vh
+    stretch = vh.T @ torch.diag(sv) @ vh
+    return m[:3, 3], r, stretch
+
+
+def _quat(r: torch.Tensor) -> torch.Tensor:
+    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
+    m = r.tolist()
+    tr = m[0][0] + m[1][1] + m[2][2]
+    if tr > 0:
+        s = math.sqrt(tr + 1.0) * 2
+        q = [0.25 * s, (m[2][1] - m[1][2]) / s, (m[0][2] - m[2][0]) / s, (m[1][0] - m[0][1]) / s]
+    elif m[0][0] > m[1][1] and m[0][0] > m[2][2]:
+        s = math.sqrt(1.0 + m[0][0] - m[1][1] - m[2][2]) * 2
+        q = [(m[2][1] - m[1][2]) / s, 0.25 * s, (m[0][1] + m[1][0]) / s, (m[0][2] + m[2][0]) / s]
+    elif m[1][1] > m[2][2]:
+        s = math.sqrt(1.0 + m[1][1] - m[0][0] - m[2][2]) * 2
+        q = [(m[0][2] - m[2][0]) / s, (m[0][1] + m[1][0]) / s, 0.25 * s, (m[1][2] + m[2][1]) / s]
+    else:
+        s = math.sqrt(1.0 + m[2][2] - m[0][0] - m[1][1]) * 2
+        q = [(m[1][0] - m[0][1]) / s, (m[0][2] + m[2][0]) / s, (m[1][2] + m[2][1]) / s, 0.25 * s]
+    t = torch.tensor(q, dtype=F64)
+    return t / t.norm()
+
+
+def _quat_to_matrix(q: torch.Tensor) -> torch.Tensor:
+    w, x, y, z = q.tolist()
+    return torch.tensor(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ],
+        dtype=F64,
+    )
+
+
+def _slerp(q0: torch.Tensor, q1: torch.Tensor, t: float) -> torch.Tensor:
+    dot = float((q0 * q1).sum())
+    if dot < 0:  # the shorter way round
+        q1, dot = -q1, -dot
+    if dot > 0.9995:
+        q = q0 + t * (q1 - q0)
+        return q / q.norm()
+    theta = math.acos(min(dot, 1.0))
+    return (math.sin((1 - t) * theta) * q0 + math.sin(t * theta) * q1) / math.sin(theta)
+
+
+def interpolate_transform(m0: torch.Tensor, m1: torch.Tensor, t: float) -> torch.Tensor:
+    """Interpolate two affine (4,4) transforms: translation and stretch linearly, rotation by slerp.
+
+    This is the decomposition of Shoemake and Duff, "Matrix animation and polar decomposition"
+    (Graphics Interface 1992), as pbrt-v4's ``AnimatedTransform`` uses it.
+
+    Example:
+        >>> m = interpolate_transform(rotation([0, 0, 1], 0), rotation([0, 0, 1], 90), 0.5)
+        >>> round(math.degrees(math.atan2(float(m[1, 0]), float(m[0, 0]))), 6)
+        45.0
+    """
+    t0, r0, s0 = _decompose(m0)
+    t1, r1, s1 = _decompose(m1)
+    out = torch.eye(4, dtype=F64)
+    out[:3, :3] = _quat_to_matrix(_slerp(_quat(r0), _quat(r1), t)) @ ((1 - t) * s0 + t * s1)
+    out[:3, 3] = (1 - t) * t0 + t * t1
+    return out

@@ -1,0 +1,563 @@
+from __future__ import annotations
+
+import math
+import re
+import warnings
+from pathlib import Path
+
+import pytest
+
+from torchrt.scene.mitsuba import MitsubaError, MitsubaWarning, mitsuba_to_dict
+
+DATA = Path(__file__).parent / "data"
+CORNELL = DATA / "cornell.xml"
+
+
+def write(tmp_path: Path, body: str, header: str = '<scene version="3.0.0">', name: str = "scene.xml") -> Path:
+    path = tmp_path / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(f'<?xml version="1.0"?>\n{header}\n{body}\n</scene>\n')
+    return path
+
+
+def line_of(path: Path, needle: str) -> int:
+    for i, line in enumerate(path.read_text().splitlines(), start=1):
+        if needle in line:
+            return i
+    raise AssertionError(f"{needle!r} not in {path}")
+
+
+def raises_at(path: Path, needle: str, *patterns: str, **defaults: str) -> MitsubaError:
+    """Converts ``path`` expecting an error at the line holding ``needle``, naming the file and ``patterns``."""
+    line = line_of(path, needle)
+    with pytest.raises(MitsubaError, match=rf"line {line}\b") as info:
+        mitsuba_to_dict(path, **defaults)
+    message = str(info.value)
+    assert str(path.resolve()) in message
+    for pattern in patterns:
+        assert re.search(pattern, message), (pattern, message)
+    assert info.value.line == line
+    return info.value
+
+
+# ----------------------------------------------------------------------------------------------
+# The Cornell box fixture
+# ----------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def cornell() -> dict:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        return mitsuba_to_dict(CORNELL)
+
+
+def test_cornell_top_level_keys(cornell):
+    assert list(cornell) == ["camera", "render", "materials", "shapes", "emitters"]
+
+
+def test_cornell_camera(cornell):
+    assert cornell["camera"] == {
+        "type": "perspective",
+        "fov": 39.3077,
+        "fov_axis": "x",
+        "resolution": [256, 256],
+        "to_world": [{"lookat": {"origin": [0.0, 1.0, 6.8], "target": [0.0, 1.0, 0.0], "up": [0.0, 1.0, 0.0]}}],
+    }
+
+
+def test_cornell_render_uses_default_spp(cornell):
+    assert cornell["render"] == {"integrator": "path", "max_depth": 8, "spp": 16, "sampler": "independent"}
+
+
+def test_cornell_materials(cornell):
+    materials = cornell["materials"]
+    assert materials["white"] == {"type": "twosided", "bsdf": {"type": "diffuse", "reflectance": [0.725, 0.71, 0.68]}}
+    assert materials["red"] == {"type": "diffuse", "reflectance": [0.63, 0.065, 0.05]}
+    assert materials["green"] == {"type": "diffuse", "reflectance": 0.3}
+    # a top-level bsdf without id gets a generated name
+    (anonymous,) = set(materials) - {"white", "red", "green"}
+    assert materials[anonymous] == {"type": "dielectric", "int_ior": "water", "ext_ior": 1.0}
+
+
+def test_cornell_shapes(cornell):
+    floor, left, light, cube, sphere, mesh, plain = cornell["shapes"]
+    assert floor == {
+        "type": "rectangle",
+        "name": "floor",
+        "to_world": [{"scale": 1.0}, {"rotate": {"axis": [1.0, 0.0, 0.0], "angle": -90.0}}],
+        "material": "white",
+    }
+    assert left["material"] == "red"
+    assert left["to_world"] == [{"rotate": {"axis": [0.0, 1.0, 0.0], "angle": 90.0}}, {"translate": [-1.0, 1.0, 0.0]}]
+    assert light["to_world"] == [
+        {"scale": [0.23, 0.19, 1.0]},
+        {"rotate": {"axis": [1.0, 0.0, 0.0], "angle": 90.0}},
+        {"translate": [0.0, 1.99, 0.0]},
+    ]
+    assert light["material"] == "white"
+    assert light["emitter"] == {"type": "area", "radiance": [17.0, 12.0, 4.0]}
+    assert cube["type"] == "cube" and cube["material"] == "green"
+    assert cube["to_world"] == [
+        {"scale": [0.3, 0.6, 0.3]},
+        {"matrix": [[1.0, 0.0, 0.0, 0.33], [0.0, 1.0, 0.0, 0.6], [0.0, 0.0, 1.0, -0.28], [0.0, 0.0, 0.0, 1.0]]},
+    ]
+    assert sphere == {
+        "type": "sphere",
+        "center": [-0.4, 0.3, 0.3],
+        "radius": 0.3,
+        "material": {"type": "roughconductor", "material": "Au", "alpha": 0.2, "distribution": "ggx"},
+    }
+    assert mesh == {
+        "type": "obj",
+        "filename": str((DATA / "meshes" / "tri.obj").resolve()),
+        "face_normals": True,
+        "to_world": [{"translate": [0.0, 0.5, 0.0]}],
+    }
+    assert Path(mesh["filename"]).is_file()
+    assert "emitter" not in mesh and "material" not in mesh
+    assert plain == {
+        "type": "sphere",
+        "center": [0.0, 0.0, 0.0],
+        "radius": 1.0,
+        "material": {"type": "diffuse", "reflectance": [0.5, 0.5, 0.5]},
+    }
+
+
+def test_cornell_emitters(cornell):
+    assert cornell["emitters"] == [{"type": "constant", "radiance": 0.1}]
+
+
+def test_cornell_override_by_kwargs():
+    scene = mitsuba_to_dict(CORNELL, spp=64, res="128")
+    assert scene["render"]["spp"] == 64
+    assert scene["camera"]["resolution"] == [128, 128]
+
+
+def test_accepts_str_path():
+    assert mitsuba_to_dict(str(CORNELL))["render"]["spp"] == 16
+
+
+# ----------------------------------------------------------------------------------------------
+# Defaults and substitution
+# ----------------------------------------------------------------------------------------------
+
+
+def test_default_substitution_in_any_attribute(tmp_path):
+    path = write(
+        tmp_path,
+        """<default name="kind" value="sphere"/>
+<default name="r" value="2.5"/>
+<default name="c" value="0.1, 0.2, 0.3"/>
+<default name="name" value="ball"/>
+<shape type="$kind" id="${name}_1">
+    <float name="radius" value="$r"/>
+    <bsdf type="diffuse"><rgb name="reflectance" value="$c"/></bsdf>
+</shape>""",
+    )
+    (shape,) = mitsuba_to_dict(path)["shapes"]
+    assert shape["type"] == "sphere" and shape["radius"] == 2.5 and shape["name"] == "ball_1"
+    assert shape["material"]["reflectance"] == [0.1, 0.2, 0.3]
+    (shape,) = mitsuba_to_dict(path, r="4", c=0.5, kind="sphere")["shapes"]
+    assert shape["radius"] == 4.0 and shape["material"]["reflectance"] == [0.5, 0.5, 0.5]
+
+
+def test_kwargs_define_parameters_without_default(tmp_path):
+    path = write(tmp_path, '<integrator type="path"><integer name="max_depth" value="$depth"/></integrator>')
+    assert mitsuba_to_dict(path, depth=3)["render"]["max_depth"] == 3
+    assert mitsuba_to_dict(path, depth="-1")["render"]["max_depth"] == -1
+
+
+def test_boolean_kwarg_written_as_mitsuba_boolean(tmp_path):
+    path = write(
+        tmp_path,
+        '<shape type="obj"><string name="filename" value="a.obj"/><boolean name="face_normals" value="$fn"/></shape>',
+    )
+    assert mitsuba_to_dict(path, fn=True)["shapes"][0]["face_normals"] is True
+    assert mitsuba_to_dict(path, fn=False)["shapes"][0]["face_normals"] is False
+
+
+def test_undefined_parameter_is_an_error(tmp_path):
+    path = write(tmp_path, '<sensor type="perspective">\n<float name="fov" value="$fov"/>\n</sensor>')
+    error = raises_at(path, "$fov", r"\$fov", r"<float>", "undefined parameter")
+    assert error.element == "<float>"
+
+
+def test_default_must_precede_its_use(tmp_path):
+    path = write(tmp_path, '<integrator type="path">\n<integer name="max_depth" value="$d"/>\n</integrator>'
+                 '\n<default name="d" value="3"/>')
+    raises_at(path, "$d", r"\$d")
+
+
+def test_unused_kwarg_warns(tmp_path):
+    path = write(tmp_path, '<default name="spp" value="4"/>')
+    with pytest.warns(MitsubaWarning, match="never used: sppp"):
+        mitsuba_to_dict(path, sppp=3)
+
+
+def test_bad_default_element(tmp_path):
+    path = write(tmp_path, '<default name="spp"/>')
+    raises_at(path, "<default", "<default", "name=")
+
+
+# ----------------------------------------------------------------------------------------------
+# Filenames, sensors, render settings, emitters, transforms
+# ----------------------------------------------------------------------------------------------
+
+
+def test_relative_filenames_resolve_against_the_xml_folder(tmp_path, monkeypatch):
+    path = write(
+        tmp_path,
+        """<shape type="ply"><string name="filename" value="../meshes/bunny.ply"/></shape>
+<shape type="obj"><string name="filename" value="/abs/mesh.obj"/></shape>
+<emitter type="envmap">
+    <string name="filename" value="sky.exr"/>
+    <float name="scale" value="2"/>
+    <transform name="to_world"><rotate y="1" angle="90"/></transform>
+</emitter>""",
+        name="scenes/deep/scene.xml",
+    )
+    monkeypatch.chdir(tmp_path)
+    scene = mitsuba_to_dict(Path("scenes/deep/scene.xml"))
+    ply, obj = scene["shapes"]
+    assert ply == {"type": "ply", "filename": str((tmp_path / "scenes" / "meshes" / "bunny.ply").resolve()),
+                   "face_normals": False}
+    assert Path(ply["filename"]).is_absolute()
+    assert obj["filename"] == str(Path("/abs/mesh.obj").resolve())
+    assert scene["emitters"] == [
+        {
+            "type": "envmap",
+            "filename": str((path.parent / "sky.exr").resolve()),
+            "scale": 2.0,
+            "to_world": [{"rotate": {"axis": [0.0, 1.0, 0.0], "angle": 90.0}}],
+        }
+    ]
+
+
+def test_thinlens_sensor_and_sampler_names(tmp_path):
+    path = write(
+        tmp_path,
+        """<sensor type="thinlens">
+    <float name="fov" value="30"/>
+    <string name="fov_axis" value="y"/>
+    <float name="aperture_radius" value="0.05"/>
+    <float name="focus_distance" value="4"/>
+    <sampler type="multijitter"><integer name="sample_count" value="9"/><integer name="seed" value="7"/></sampler>
+    <film type="hdrfilm"><integer name="width" value="320"/><integer name="height" value="240"/></film>
+</sensor>
+<integrator type="direct"/>""",
+    )
+    scene = mitsuba_to_dict(path)
+    assert scene["camera"] == {
+        "type": "perspective",
+        "fov": 30.0,
+        "fov_axis": "y",
+        "resolution": [320, 240],
+        "lens_radius": 0.05,
+        "focus_distance": 4.0,
+    }
+    assert scene["render"] == {"integrator": "direct", "spp": 9, "sampler": "multijitter", "seed": 7}
+
+
+@pytest.mark.parametrize("sampler", ["independent", "stratified", "multijitter", "ldsampler", "orthogonal"])
+def test_sampler_names_are_kept(tmp_path, sampler):
+    path = write(tmp_path, f'<sensor type="perspective"><sampler type="{sampler}"/></sensor>')
+    assert mitsuba_to_dict(path)["render"]["sampler"] == sampler
+
+
+@pytest.mark.parametrize(("mitsuba", "native"), [("path", "path"), ("volpath", "path"), ("direct", "direct")])
+def test_integrators(tmp_path, mitsuba, native):
+    path = write(tmp_path, f'<integrator type="{mitsuba}"><integer name="max_depth" value="5"/></integrator>')
+    assert mitsuba_to_dict(path)["render"] == {
+        "integrator": native,
+        "max_depth": 5,
+        "spp": 4,
+        "sampler": "independent",
+    }
+
+
+def test_mitsuba_defaults_when_elements_are_missing(tmp_path):
+    path = write(tmp_path, '<sensor type="perspective"><float name="fov" value="45"/><film type="hdrfilm"/></sensor>')
+    scene = mitsuba_to_dict(path)
+    assert scene["render"] == {"integrator": "path", "max_depth": -1, "spp": 4, "sampler": "independent"}
+    assert scene["camera"]["resolution"] == [768, 576]
+    assert scene["materials"] == {} and scene["shapes"] == [] and scene["emitters"] == []
+    assert "camera" not in mitsuba_to_dict(write(tmp_path, "", name="empty.xml"))
+
+
+def test_focal_length_and_diagonal_fov(tmp_path):
+    path = write(tmp_path, '<sensor type="perspective"><string name="focal_length" value="50mm"/></sensor>')
+    camera = mitsuba_to_dict(path)["camera"]
+    assert camera["fov_axis"] == "x"
+    # Mitsuba: a 35 mm equivalent focal length gives the diagonal field of view (the film is 768 x 576)
+    diagonal = 2 * math.atan(math.hypot(36, 24) / 100)
+    assert camera["fov"] == pytest.approx(math.degrees(2 * math.atan(math.tan(diagonal / 2) * 768 / 960)))
+    path = write(
+        tmp_path,
+        """<sensor type="perspective"><float name="fov" value="60"/><string name="fov_axis" value="diagonal"/>
+<film type="hdrfilm"><integer name="width" value="300"/><integer name="height" value="400"/></film></sensor>""",
+        name="diag.xml",
+    )
+    camera = mitsuba_to_dict(path)["camera"]
+    assert camera["fov_axis"] == "x"
+    assert camera["fov"] == pytest.approx(math.degrees(2 * math.atan(math.tan(math.radians(30)) * 300 / 500)))
+
+
+@pytest.mark.parametrize(
+    ("axis", "width", "height", "native"),
+    [("smaller", 400, 300, "y"), ("smaller", 300, 400, "x"), ("larger", 400, 300, "x"), ("larger", 300, 400, "y")],
+)
+def test_smaller_and_larger_fov_axis(tmp_path, axis, width, height, native):
+    path = write(
+        tmp_path,
+        f"""<sensor type="perspective"><float name="fov" value="50"/><string name="fov_axis" value="{axis}"/>
+<film type="hdrfilm"><integer name="width" value="{width}"/>
+<integer name="height" value="{height}"/></film></sensor>""",
+    )
+    camera = mitsuba_to_dict(path)["camera"]
+    assert camera["fov"] == 50.0 and camera["fov_axis"] == native
+
+
+def test_ignored_sensor_properties_warn(tmp_path):
+    path = write(
+        tmp_path,
+        """<sensor type="perspective">
+    <float name="fov" value="40"/>
+    <float name="near_clip" value="0.01"/>
+    <float name="far_clip" value="1000"/>
+    <film type="hdrfilm"><string name="pixel_format" value="rgb"/><rfilter type="tent"/></film>
+</sensor>""",
+    )
+    with pytest.warns(MitsubaWarning) as record:
+        scene = mitsuba_to_dict(path)
+    messages = " ".join(str(w.message) for w in record)
+    assert "near_clip" in messages and "far_clip" in messages and "pixel_format" in messages and "rfilter" in messages
+    assert f"line {line_of(path, 'near_clip')}" in messages
+    assert scene["camera"]["fov"] == 40.0
+
+
+def test_missing_version_warns(tmp_path):
+    path = write(tmp_path, '<shape type="cube"/>', header="<scene>")
+    with pytest.warns(MitsubaWarning, match="version"):
+        scene = mitsuba_to_dict(path)
+    assert scene["shapes"] == [{"type": "cube"}]
+
+
+def test_point_emitter_position_and_to_world(tmp_path):
+    path = write(
+        tmp_path,
+        """<emitter type="point">
+    <point name="position" value="0, 2, 0"/>
+    <rgb name="intensity" value="5"/>
+</emitter>
+<emitter type="point">
+    <transform name="to_world"><translate x="1"/><translate value="0, 2, 3"/></transform>
+    <spectrum name="intensity" value="3"/>
+</emitter>
+<emitter type="point">
+    <transform name="to_world"><scale value="2"/><rotate z="1" angle="90"/><translate x="1"/></transform>
+</emitter>""",
+    )
+    first, second, third = mitsuba_to_dict(path)["emitters"]
+    assert first == {"type": "point", "position": [0.0, 2.0, 0.0], "intensity": [5.0, 5.0, 5.0]}
+    assert second == {"type": "point", "position": [1.0, 2.0, 3.0], "intensity": 3.0}
+    assert third["position"] == pytest.approx([1.0, 0.0, 0.0])
+
+
+def test_value_forms_and_transform_ops(tmp_path):
+    path = write(
+        tmp_path,
+        """<shape type="disk">
+    <transform name="to_world">
+        <lookat origin="1,1,1" target="0,0,0"/>
+        <matrix value="1 0 0 0 1 0 0 0 2"/>
+        <scale x="2"/>
+        <rotate value="0 0 1" angle="45"/>
+        <translate value="1,  2 ,3"/>
+    </transform>
+    <bsdf type="plastic"><spectrum name="diffuse_reflectance" value="0.2"/></bsdf>
+</shape>
+<shape type="sphere">
+    <vector name="center" value="1"/>
+    <integer name="radius" value="2"/>
+    <bsdf type="roughdielectric" id="glass"><string name="int_ior" value="acrylic glass"/></bsdf>
+</shape>
+<shape type="rectangle"><bsdf type="roughplastic"><float name="alpha" value="0.3"/></bsdf></shape>
+<shape type="rectangle"><bsdf type="conductor"/></shape>
+<shape type="rectangle">
+    <bsdf type="conductor"><rgb name="eta" value="0.2 0.9 1.1"/><float name="k" value="3"/></bsdf>
+</shape>""",
+    )
+    scene = mitsuba_to_dict(path)
+    disk, sphere, rough, mirror, metal = scene["shapes"]
+    (lookat, matrix, scale, rotate, translate) = disk["to_world"]
+    up = lookat["lookat"]["up"]
+    assert lookat["lookat"]["origin"] == [1.0, 1.0, 1.0] and lookat["lookat"]["target"] == [0.0, 0.0, 0.0]
+    assert abs(sum(up)) < 1e-9 and math.isclose(sum(u * u for u in up), 1.0)  # perpendicular to (1,1,1), unit
+    assert matrix == {
+        "matrix": [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 2.0, 0.0], [0.0, 0.0, 0.0, 1.0]]
+    }
+    assert scale == {"scale": [2.0, 1.0, 1.0]}
+    assert rotate == {"rotate": {"axis": [0.0, 0.0, 1.0], "angle": 45.0}}
+    assert translate == {"translate": [1.0, 2.0, 3.0]}
+    assert disk["material"] == {"type": "plastic", "diffuse_reflectance": 0.2, "int_ior": 1.49, "ext_ior": 1.000277}
+    assert sphere["center"] == [1.0, 1.0, 1.0] and sphere["radius"] == 2.0
+    # a nested bsdf with an id goes into the material table
+    assert sphere["material"] == "glass"
+    assert scene["materials"]["glass"] == {
+        "type": "roughdielectric",
+        "int_ior": 1.49,
+        "ext_ior": 1.000277,
+        "alpha": 0.1,
+        "distribution": "beckmann",
+    }
+    assert rough["material"]["alpha"] == 0.3 and rough["material"]["distribution"] == "beckmann"
+    assert mirror["material"] == {"type": "conductor", "material": "none"}
+    assert metal["material"] == {"type": "conductor", "eta": [0.2, 0.9, 1.1], "k": 3.0}
+
+
+def test_twosided_with_a_ref_copies_the_material(tmp_path):
+    path = write(
+        tmp_path,
+        """<bsdf type="diffuse" id="base"><rgb name="reflectance" value="0.1, 0.2, 0.3"/></bsdf>
+<bsdf type="twosided" id="both"><ref id="base"/></bsdf>
+<shape type="cube"><ref id="both"/></shape>""",
+    )
+    scene = mitsuba_to_dict(path)
+    assert scene["materials"]["both"] == {
+        "type": "twosided",
+        "bsdf": {"type": "diffuse", "reflectance": [0.1, 0.2, 0.3]},
+    }
+    assert scene["shapes"][0]["material"] == "both"
+
+
+# ----------------------------------------------------------------------------------------------
+# Errors: file, line, element and the supported list
+# ----------------------------------------------------------------------------------------------
+
+
+def test_unknown_scene_element_medium(tmp_path):
+    path = write(tmp_path, '<shape type="cube"/>\n<medium type="homogeneous" id="fog"/>')
+    error = raises_at(path, "<medium", r'<medium type="homogeneous" id="fog">', "supported: bsdf, default, emitter")
+    assert error.element == '<medium type="homogeneous" id="fog">'
+    assert error.filename == str(path.resolve())
+
+
+def test_include_is_unsupported(tmp_path):
+    path = write(tmp_path, '<include filename="other.xml"/>')
+    raises_at(path, "<include", "<include>", "supported: ")
+
+
+def test_texture_inside_bsdf(tmp_path):
+    path = write(
+        tmp_path,
+        """<bsdf type="diffuse" id="wood">
+    <texture type="bitmap" name="reflectance">
+        <string name="filename" value="wood.png"/>
+    </texture>
+</bsdf>""",
+    )
+    raises_at(path, "<texture", r'<texture type="bitmap" name="reflectance">', "rgb", "spectrum")
+
+
+def test_medium_inside_shape(tmp_path):
+    path = write(tmp_path, '<shape type="sphere">\n    <medium type="homogeneous" name="interior"/>\n</shape>')
+    raises_at(path, "<medium", "<medium", r"supported: .*bsdf.*emitter")
+
+
+def test_unknown_bsdf_type(tmp_path):
+    path = write(tmp_path, '<shape type="cube"/>\n<bsdf type="measured" id="m"/>')
+    raises_at(path, "measured", r'<bsdf type="measured" id="m">', "unsupported bsdf type 'measured'",
+              "supported: conductor, dielectric, diffuse, plastic")
+
+
+def test_unknown_shape_type(tmp_path):
+    path = write(tmp_path, '\n\n<shape type="serialized">\n<string name="filename" value="a.serialized"/>\n</shape>')
+    raises_at(path, "serialized\"", r'<shape type="serialized">', "supported: cube, disk, obj, ply, rectangle, sphere")
+
+
+@pytest.mark.parametrize(
+    ("body", "needle", "patterns"),
+    [
+        ('<sensor type="orthographic"/>', "orthographic", ["supported: perspective, thinlens"]),
+        ('<integrator type="aov"/>', "aov", ["supported: direct, path, volpath"]),
+        ('<emitter type="spot"/>', "spot", ["supported: constant, envmap, point"]),
+        ('<emitter type="area"><rgb name="radiance" value="1"/></emitter>', "area", ["supported: constant"]),
+        ('<shape type="cube"><emitter type="point"/></shape>', "point", ["supported: area"]),
+        ('<sensor type="perspective"><film type="specfilm"/></sensor>', "specfilm", ["supported: hdrfilm"]),
+        ('<sensor type="perspective"><sampler type="sobol"/></sensor>', "sobol", ["supported: independent"]),
+        ('<shape type="cube">\n<float name="radius" value="1"/></shape>', "radius", ["'radius'", "supported: "]),
+        ('<bsdf type="diffuse">\n<rgb name="color" value="1"/></bsdf>', "color", ["supported: reflectance"]),
+        ('<shape type="cube">\n<ref id="nothing"/></shape>', "nothing", ["unknown id 'nothing'"]),
+        ('<shape type="cube" id="c"/>\n<shape type="cube">\n<ref id="c"/></shape>', "ref", ["only references to"]),
+        ('<bsdf type="diffuse" id="a"/>\n<bsdf type="diffuse" id="a"/>', 'id="a"/>\n', ["duplicate id 'a'"]),
+        ('<bsdf type="twosided">\n<bsdf type="diffuse"/><bsdf type="diffuse"/></bsdf>', "twosided", ["exactly one"]),
+        ('<bsdf type="dielectric">\n<string name="int_ior" value="unobtainium"/></bsdf>', "unobtain", ["bk7"]),
+        ('<bsdf type="diffuse">\n<string name="reflectance" value="red"/></bsdf>', "red", ["<rgb> or <spectrum>"]),
+        ('<shape type="sphere">\n<float name="radius" value="big"/></shape>', "big", ["not a list of numbers"]),
+        ('<shape type="cube">\n<boolean name="flip_normals" value="yes"/></shape>', "yes", ["true or false"]),
+        ('<sensor type="perspective"><film type="hdrfilm">\n<integer name="width" value="1.5"/></film></sensor>',
+         "1.5", ["not an integer"]),
+        ('<shape type="obj"/>', "obj", ["needs a filename"]),
+        ('<shape type="cube"><transform name="to_world">\n<skew value="1"/></transform></shape>', "skew",
+         ["<skew>", "supported: lookat, matrix, rotate, scale, translate"]),
+        ('<shape type="cube"><transform name="to_world">\n<matrix value="1 2 3"/></transform></shape>', "matrix",
+         ["expected 16 or 9"]),
+        ('<shape type="cube"><transform name="to_world">\n<rotate angle="3"/></transform></shape>', "rotate",
+         ["axis is zero"]),
+        ('<shape type="cube"><transform name="to_world">\n<translate value="1" w="2"/></transform></shape>',
+         "translate", ["attribute.*w"]),
+        ('<integrator type="path"/>\n<integrator type="path"/>', "path\"/>\n", ["one integrator"]),
+        ('<shape type="cube">\n<bsdf type="diffuse"/><ref id="x"/></shape>', '"diffuse"/><ref', ["one bsdf"]),
+        ('<shape type="cube">\n<float value="1"/></shape>', "float", ['missing attribute "name"']),
+        ('<shape type="cube"><float name="a" value="1"/>\n<float name="a" value="1"/></shape>', '"a" value="1"/></s',
+         ["given twice"]),
+    ],
+)
+def test_unsupported_and_bad_content(tmp_path, body, needle, patterns):
+    path = write(tmp_path, body)
+    text = path.read_text()
+    # the element at fault starts on the line holding the needle (or the line after a "\n" in it)
+    line = text[: text.index(needle) + len(needle.split("\n")[0])].count("\n") + 1 + needle.count("\n")
+    with pytest.raises(MitsubaError, match=rf"line {line}\b") as info:
+        mitsuba_to_dict(path)
+    message = str(info.value)
+    assert str(path.resolve()) in message
+    assert info.value.element and info.value.element in message
+    for pattern in patterns:
+        assert re.search(pattern, message), (pattern, message)
+
+
+def test_wavelength_spectrum_is_an_error(tmp_path):
+    path = write(
+        tmp_path,
+        '<bsdf type="diffuse">\n    <spectrum name="reflectance" value="400:0.1, 500:0.5, 600:0.9"/>\n</bsdf>',
+    )
+    raises_at(path, "400:0.1", "only scalar spectra supported", r'<spectrum name="reflectance">')
+
+
+def test_malformed_xml(tmp_path):
+    path = tmp_path / "broken.xml"
+    path.write_text('<scene version="3.0.0">\n<shape type="cube">\n</shap>\n</scene>\n')
+    with pytest.raises(MitsubaError, match=r"line 3\b.*malformed XML") as info:
+        mitsuba_to_dict(path)
+    assert str(path.resolve()) in str(info.value)
+    assert info.value.line == 3
+
+
+def test_wrong_root_and_old_version(tmp_path):
+    path = tmp_path / "root.xml"
+    path.write_text("<?xml version='1.0'?>\n<shapes/>\n")
+    with pytest.raises(MitsubaError, match=r"line 2\b.*<shapes>.*root element"):
+        mitsuba_to_dict(path)
+    path = write(tmp_path, "", header='<scene version="0.6.0">', name="old.xml")
+    raises_at(path, "0.6.0", "<scene>", "versions 2.x and 3.x")
+
+
+def test_error_is_a_value_error():
+    assert issubclass(MitsubaError, ValueError)
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        mitsuba_to_dict(tmp_path / "nope.xml")

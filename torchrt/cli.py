@@ -40,7 +40,7 @@ def _parse_resolution(text: str | None) -> tuple[int, int] | None:
     return w, h
 
 
-def _load(scene_arg: str, resolution: tuple[int, int] | None, overrides: dict[str, Any], device: str):
+def _load(scene_arg: str, resolution: tuple[int, int] | None, overrides: dict[str, Any], device: str, frame: int = 0):
     from torchrt.demo import demo_scene, mesh_scene
     from torchrt.scene.builtin import builtin_names, load_builtin
     from torchrt.scene.loader import load_scene
@@ -57,7 +57,7 @@ def _load(scene_arg: str, resolution: tuple[int, int] | None, overrides: dict[st
             overrides = {**overrides, "resolution": resolution}
         if count:
             overrides = {**overrides, "count": int(count)}
-        return load_builtin(name, **overrides)
+        return load_builtin(name, frame=frame, **overrides)
     path = Path(scene_arg)
     suffix = path.suffix.lower()
     if suffix in MESH_SUFFIXES:
@@ -65,7 +65,7 @@ def _load(scene_arg: str, resolution: tuple[int, int] | None, overrides: dict[st
     if suffix in SCENE_SUFFIXES:
         if resolution is not None:
             overrides = {**overrides, "resolution": resolution}
-        return load_scene(path, **overrides)
+        return load_scene(path, frame=frame, **overrides)
     raise SceneError(
         f"{scene_arg}: not a scene torchrt can load; use 'demo', a built-in scene ({', '.join(builtin_names())}), "
         f"a scene file ({' '.join(SCENE_SUFFIXES)}) or a mesh file ({' '.join(MESH_SUFFIXES)})"
@@ -81,7 +81,7 @@ def _render(args: argparse.Namespace) -> int:
     out_path: Path | None = args.output
     if out_path and out_path.suffix.lower() not in (".png", ".exr"):
         raise ValueError(f"{out_path}: output must be .exr or .png")
-    scene = _load(args.scene, _parse_resolution(args.resolution), _parse_set(args.set), args.device)
+    scene = _load(args.scene, _parse_resolution(args.resolution), _parse_set(args.set), args.device, args.frame)
     opts = getattr(scene, "render_options", {}) or {}
     spp = args.spp or opts.get("spp", 4)
     integrator = args.integrator or opts.get("integrator", "eyelight")
@@ -111,7 +111,17 @@ def _render(args: argparse.Namespace) -> int:
     elif out_path:
         written.append(write_png(out_path, color))
     if args.png:
-        written.append(write_png(args.png, color))
+        if args.png_channel == "color":
+            written.append(write_png(args.png, color, exposure=args.exposure))
+        elif args.png_channel not in out:
+            raise ValueError(f"--png-channel {args.png_channel!r}: the render has {', '.join(out)}")
+        elif out[args.png_channel].shape[1] == 1:
+            from torchrt.io.png import false_color
+
+            fc = false_color(out[args.png_channel], log=args.png_channel == "variance")
+            written.append(write_png(args.png, fc, srgb=False))
+        else:
+            written.append(write_png(args.png, out[args.png_channel], exposure=args.exposure))
     cam = scene.camera
     rate = cam.num_pixels * spp / max(elapsed, 1e-9)
     where = ", ".join(str(p) for p in written) or "nothing written (give -o or --png)"
@@ -154,12 +164,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     r.add_argument("-o", "--output", type=Path, help="output image: .exr (every channel) or .png")
     r.add_argument("--png", type=Path, help="PNG preview path")
+    r.add_argument("--png-channel", default="color", help="channel shown in the PNG (1-channel ones in false colour)")
+    r.add_argument("--exposure", type=float, default=0.0, help="PNG exposure in stops")
     r.add_argument("--spp", type=int, help="samples per pixel (default: the scene's, else 4)")
     r.add_argument("--integrator", choices=INTEGRATORS, help="default: the scene's when it exists, else eyelight")
     r.add_argument("--sampler", default="independent", choices=SAMPLERS)
     r.add_argument("--seed", type=int)
     r.add_argument("--resolution", help="WIDTHxHEIGHT (default: the scene's; 512x384 for demo and meshes)")
-    r.add_argument("--frame", type=int, default=0, help="frame index")
+    r.add_argument("--frame", type=int, default=0, help="animation frame (scene files with an animation table)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scene value")
     r.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
     r.set_defaults(func=_render)

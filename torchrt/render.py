@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import torch
 
+from torchrt.integrators.ao import shade_ao
 from torchrt.integrators.eyelight import shade_eyelight
 from torchrt.integrators.output import RenderOutput, lanes_to_image
 from torchrt.sampling.hashing import hash_uniform
@@ -11,8 +12,10 @@ from torchrt.scene.scene import Scene
 
 __all__ = ["INTEGRATORS", "SAMPLERS", "render"]
 
-#: Integrators available now; "path", "direct", "ao" and "gbuffer" arrive with later issues.
-INTEGRATORS = ("eyelight",)
+#: Integrators available now; "path", "direct" and "gbuffer" arrive with later issues.
+INTEGRATORS = ("eyelight", "ao")
+#: Options each integrator accepts through ``render(**options)``.
+INTEGRATOR_OPTIONS = {"eyelight": (), "ao": ("max_distance", "ao_sampling")}
 SAMPLERS = ("independent",)
 #: Channels taken from sample 0 so that they describe one consistent surface per pixel.
 _FIRST_SAMPLE = ("depth", "position", "mesh_id")
@@ -27,6 +30,7 @@ def render(
     frame: int = 0,
     camera: object | None = None,
     progress: bool = False,
+    **options: object,
 ) -> RenderOutput:
     """Render ``scene`` through its camera (or ``camera``).
 
@@ -39,6 +43,8 @@ def render(
         frame: frame index (decorrelates the random numbers of animation frames).
         camera: a :class:`~torchrt.camera.PerspectiveCamera` overriding the scene's.
         progress: show a progress bar over samples.
+        **options: integrator options (``ao``: ``max_distance`` (default inf), ``ao_sampling``
+            ``"cosine"`` (default) or ``"uniform"``).
 
     Returns:
         RenderOutput with color, albedo, normal, depth, position, mesh_id and spp channels; the
@@ -50,6 +56,10 @@ def render(
     """
     if integrator not in INTEGRATORS:
         raise ValueError(f"unknown integrator {integrator!r}; available: {', '.join(INTEGRATORS)}")
+    unknown = sorted(set(options) - set(INTEGRATOR_OPTIONS[integrator]))
+    if unknown:
+        allowed = ", ".join(INTEGRATOR_OPTIONS[integrator]) or "none"
+        raise ValueError(f"integrator {integrator!r} has no option {unknown[0]!r}; its options: {allowed}")
     if sampler not in SAMPLERS:
         raise ValueError(f"unknown sampler {sampler!r}; available: {', '.join(SAMPLERS)}")
     if int(spp) < 1:
@@ -70,7 +80,11 @@ def render(
     for s in samples:
         u = torch.stack([hash_uniform(pix, s, 0, stream), hash_uniform(pix, s, 1, stream)], 1)
         o, d = cam.generate_rays(pix, u)
-        ch = shade_eyelight(scene, o.to(scene.dtype), d.to(scene.dtype), forward)
+        o, d = o.to(scene.dtype), d.to(scene.dtype)
+        if integrator == "ao":
+            ch = shade_ao(scene, o, d, forward, pix, s, stream, **options)  # type: ignore[arg-type]
+        else:
+            ch = shade_eyelight(scene, o, d, forward)
         for k, v in ch.items():
             if k in _FIRST_SAMPLE:
                 acc.setdefault(k, v)

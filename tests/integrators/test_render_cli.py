@@ -46,7 +46,7 @@ def test_render_is_deterministic_and_seeded(small_render):
 
 def test_render_errors(small_render):
     scene, _ = small_render
-    with pytest.raises(ValueError, match="available: eyelight"):
+    with pytest.raises(ValueError, match="available: eyelight, ao"):
         render(scene, integrator="nope")
     with pytest.raises(ValueError, match="available: independent"):
         render(scene, sampler="sobolx")

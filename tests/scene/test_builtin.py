@@ -27,5 +27,5 @@ def test_builtin_set_and_errors():
     torch.testing.assert_close(scene.bounds()[0], again.bounds()[0])  # deterministic
     with pytest.raises(SceneError, match=r"count must be in 1\.\.100000"):
         load_builtin("many_lights", count=0)
-    with pytest.raises(SceneError, match="not a built-in scene; built-in: ao_bunny"):
+    with pytest.raises(SceneError, match="not a built-in scene; built-in: animated_room, ao_bunny"):
         load_builtin("nope")

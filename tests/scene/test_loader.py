@@ -259,3 +259,16 @@ def test_animation_errors():
     bad["animation"]["camera"].reverse()
     with pytest.raises(SceneError, match="key frames must increase strictly"):
         load_scene(bad)
+
+
+@pytest.mark.parametrize("ext", ["ply", "stl", "glb", "off"])
+def test_mesh_formats_through_trimesh(tmp_path, ext):
+    import trimesh
+
+    box = trimesh.creation.box(extents=(1, 2, 3))
+    box.export(tmp_path / f"box.{ext}")
+    scene = load_scene(
+        {"shapes": [{"type": ext if ext != "off" else "mesh", "filename": str(tmp_path / f"box.{ext}")}]}
+    )
+    assert scene.num_triangles == 12
+    torch.testing.assert_close(scene.bounds()[1], torch.tensor([0.5, 1.0, 1.5]))

@@ -184,8 +184,11 @@ def test_undefined_parameter_is_an_error(tmp_path):
 
 
 def test_default_must_precede_its_use(tmp_path):
-    path = write(tmp_path, '<integrator type="path">\n<integer name="max_depth" value="$d"/>\n</integrator>'
-                 '\n<default name="d" value="3"/>')
+    path = write(
+        tmp_path,
+        '<integrator type="path">\n<integer name="max_depth" value="$d"/>\n</integrator>'
+        '\n<default name="d" value="3"/>',
+    )
     raises_at(path, "$d", r"\$d")
 
 
@@ -220,8 +223,11 @@ def test_relative_filenames_resolve_against_the_xml_folder(tmp_path, monkeypatch
     monkeypatch.chdir(tmp_path)
     scene = mitsuba_to_dict(Path("scenes/deep/scene.xml"))
     ply, obj = scene["shapes"]
-    assert ply == {"type": "ply", "filename": str((tmp_path / "scenes" / "meshes" / "bunny.ply").resolve()),
-                   "face_normals": False}
+    assert ply == {
+        "type": "ply",
+        "filename": str((tmp_path / "scenes" / "meshes" / "bunny.ply").resolve()),
+        "face_normals": False,
+    }
     assert Path(ply["filename"]).is_absolute()
     assert obj["filename"] == str(Path("/abs/mesh.obj").resolve())
     assert scene["emitters"] == [
@@ -467,13 +473,18 @@ def test_medium_inside_shape(tmp_path):
 
 def test_unknown_bsdf_type(tmp_path):
     path = write(tmp_path, '<shape type="cube"/>\n<bsdf type="measured" id="m"/>')
-    raises_at(path, "measured", r'<bsdf type="measured" id="m">', "unsupported bsdf type 'measured'",
-              "supported: conductor, dielectric, diffuse, plastic")
+    raises_at(
+        path,
+        "measured",
+        r'<bsdf type="measured" id="m">',
+        "unsupported bsdf type 'measured'",
+        "supported: conductor, dielectric, diffuse, plastic",
+    )
 
 
 def test_unknown_shape_type(tmp_path):
     path = write(tmp_path, '\n\n<shape type="serialized">\n<string name="filename" value="a.serialized"/>\n</shape>')
-    raises_at(path, "serialized\"", r'<shape type="serialized">', "supported: cube, disk, obj, ply, rectangle, sphere")
+    raises_at(path, 'serialized"', r'<shape type="serialized">', "supported: cube, disk, obj, ply, rectangle, sphere")
 
 
 @pytest.mark.parametrize(
@@ -496,22 +507,40 @@ def test_unknown_shape_type(tmp_path):
         ('<bsdf type="diffuse">\n<string name="reflectance" value="red"/></bsdf>', "red", ["<rgb> or <spectrum>"]),
         ('<shape type="sphere">\n<float name="radius" value="big"/></shape>', "big", ["not a list of numbers"]),
         ('<shape type="cube">\n<boolean name="flip_normals" value="yes"/></shape>', "yes", ["true or false"]),
-        ('<sensor type="perspective"><film type="hdrfilm">\n<integer name="width" value="1.5"/></film></sensor>',
-         "1.5", ["not an integer"]),
+        (
+            '<sensor type="perspective"><film type="hdrfilm">\n<integer name="width" value="1.5"/></film></sensor>',
+            "1.5",
+            ["not an integer"],
+        ),
         ('<shape type="obj"/>', "obj", ["needs a filename"]),
-        ('<shape type="cube"><transform name="to_world">\n<skew value="1"/></transform></shape>', "skew",
-         ["<skew>", "supported: lookat, matrix, rotate, scale, translate"]),
-        ('<shape type="cube"><transform name="to_world">\n<matrix value="1 2 3"/></transform></shape>', "matrix",
-         ["expected 16 or 9"]),
-        ('<shape type="cube"><transform name="to_world">\n<rotate angle="3"/></transform></shape>', "rotate",
-         ["axis is zero"]),
-        ('<shape type="cube"><transform name="to_world">\n<translate value="1" w="2"/></transform></shape>',
-         "translate", ["attribute.*w"]),
-        ('<integrator type="path"/>\n<integrator type="path"/>', "path\"/>\n", ["one integrator"]),
+        (
+            '<shape type="cube"><transform name="to_world">\n<skew value="1"/></transform></shape>',
+            "skew",
+            ["<skew>", "supported: lookat, matrix, rotate, scale, translate"],
+        ),
+        (
+            '<shape type="cube"><transform name="to_world">\n<matrix value="1 2 3"/></transform></shape>',
+            "matrix",
+            ["expected 16 or 9"],
+        ),
+        (
+            '<shape type="cube"><transform name="to_world">\n<rotate angle="3"/></transform></shape>',
+            "rotate",
+            ["axis is zero"],
+        ),
+        (
+            '<shape type="cube"><transform name="to_world">\n<translate value="1" w="2"/></transform></shape>',
+            "translate",
+            ["attribute.*w"],
+        ),
+        ('<integrator type="path"/>\n<integrator type="path"/>', 'path"/>\n', ["one integrator"]),
         ('<shape type="cube">\n<bsdf type="diffuse"/><ref id="x"/></shape>', '"diffuse"/><ref', ["one bsdf"]),
         ('<shape type="cube">\n<float value="1"/></shape>', "float", ['missing attribute "name"']),
-        ('<shape type="cube"><float name="a" value="1"/>\n<float name="a" value="1"/></shape>', '"a" value="1"/></s',
-         ["given twice"]),
+        (
+            '<shape type="cube"><float name="a" value="1"/>\n<float name="a" value="1"/></shape>',
+            '"a" value="1"/></s',
+            ["given twice"],
+        ),
     ],
 )
 def test_unsupported_and_bad_content(tmp_path, body, needle, patterns):

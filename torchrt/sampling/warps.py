@@ -79,3 +79,61 @@ def uniform_disk_concentric_to_square(p: torch.Tensor) -> torch.Tensor:
         right, r * theta * 4 / math.pi, torch.where(top, r, torch.where(left, -r * (theta - math.pi) * 4 / math.pi, -r))
     )
     return torch.stack([(ax + 1) / 2, (ay + 1) / 2], -1)
+
+
+def square_to_uniform_hemisphere(u: torch.Tensor) -> torch.Tensor:
+    """Uniform directions on the hemisphere about +z; density ``1 / (2 pi)`` per unit solid angle.
+
+    Example:
+        >>> square_to_uniform_hemisphere(torch.tensor([[1.0, 0.0]]))
+        tensor([[0., 0., 1.]])
+
+    References:
+        pbrt-v4 ``SampleUniformHemisphere`` (``src/pbrt/util/sampling.h``).
+    """
+    z = u[:, 0]
+    r = torch.sqrt((1.0 - z * z).clamp(min=0.0))
+    phi = 2 * math.pi * u[:, 1]
+    return torch.stack([r * torch.cos(phi), r * torch.sin(phi), z], -1)
+
+
+def square_to_uniform_hemisphere_pdf(v: torch.Tensor, check_domain: bool = False) -> torch.Tensor:
+    """Density of :func:`square_to_uniform_hemisphere` per unit solid angle: ``1 / (2 pi)`` for ``z >= 0``."""
+    pdf = torch.full(v.shape[:-1], 1.0 / (2 * math.pi), dtype=v.dtype, device=v.device)
+    return torch.where(v[..., 2] >= 0, pdf, torch.zeros_like(pdf)) if check_domain else pdf
+
+
+def uniform_hemisphere_to_square(v: torch.Tensor) -> torch.Tensor:
+    """Inverse of :func:`square_to_uniform_hemisphere`."""
+    phi = torch.atan2(v[:, 1], v[:, 0])
+    phi = torch.where(phi < 0, phi + 2 * math.pi, phi)
+    return torch.stack([v[:, 2], phi / (2 * math.pi)], -1)
+
+
+def square_to_cosine_hemisphere(u: torch.Tensor) -> torch.Tensor:
+    """Cosine-weighted directions about +z (Malley's method: lift the concentric disk).
+
+    Density ``cos(theta) / pi`` per unit solid angle.
+
+    Example:
+        >>> square_to_cosine_hemisphere(torch.tensor([[0.5, 0.5]]))
+        tensor([[0., 0., 1.]])
+
+    References:
+        P. Shirley, K. Chiu, "A Low Distortion Map Between Disk and Square", JGT 1997 (the disk);
+        pbrt-v4 ``SampleCosineHemisphere`` (``src/pbrt/util/sampling.h``).
+    """
+    d = square_to_uniform_disk_concentric(u)
+    z = torch.sqrt((1.0 - (d * d).sum(-1)).clamp(min=0.0))
+    return torch.cat([d, z[:, None]], -1)
+
+
+def square_to_cosine_hemisphere_pdf(v: torch.Tensor, check_domain: bool = False) -> torch.Tensor:
+    """Density of :func:`square_to_cosine_hemisphere` per unit solid angle: ``max(cos theta, 0) / pi``."""
+    pdf = v[..., 2] / math.pi
+    return pdf.clamp(min=0.0) if check_domain else pdf
+
+
+def cosine_hemisphere_to_square(v: torch.Tensor) -> torch.Tensor:
+    """Inverse of :func:`square_to_cosine_hemisphere` (the disk inverse of the direction's xy)."""
+    return uniform_disk_concentric_to_square(v[:, :2])

@@ -94,7 +94,7 @@ def synthetic_sky(
     return img.float()[None]
 
 
-def load_builtin(name: str, **overrides: Any) -> Scene:
+def load_builtin(name: str, frame: int = 0, **overrides: Any) -> Scene:
     """Load a built-in scene by name.
 
     ``many_lights`` takes ``count`` and ``seed_lights``; other overrides go to :func:`load_scene`.
@@ -110,4 +110,4 @@ def load_builtin(name: str, **overrides: Any) -> Scene:
     path = SCENES_DIR / f"{name}.json"
     if not path.is_file():
         raise SceneError(f"{name}: not a built-in scene; built-in: {', '.join(builtin_names())}")
-    return load_scene(path, **overrides)
+    return load_scene(path, frame=frame, **overrides)

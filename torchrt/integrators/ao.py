@@ -1,0 +1,84 @@
+"""Ambient occlusion: the fraction of the hemisphere above each first hit that is open.
+
+``AO(p) = 1/pi * integral over the hemisphere of V(p, w) cos(theta) dw``, estimated with
+``V cos / (pi pdf)``: with cosine-weighted sampling (``pdf = cos / pi``) each sample is just the
+visibility; with uniform sampling (``pdf = 1 / 2pi``) it is ``2 V cos``. Both are unbiased;
+the cosine estimator has lower variance (lesson L1). Visibility is tested up to
+``max_distance`` with ``scene.occluded`` from an offset origin.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from torchrt.geometry.frame import local_to_world
+from torchrt.geometry.offset import spawn_rays
+from torchrt.sampling.hashing import hash_uniform
+from torchrt.sampling.warps import (
+    square_to_cosine_hemisphere,
+    square_to_cosine_hemisphere_pdf,
+    square_to_uniform_hemisphere,
+    square_to_uniform_hemisphere_pdf,
+)
+from torchrt.scene.scene import Scene
+
+__all__ = ["AO_SAMPLING", "shade_ao"]
+
+AO_SAMPLING = ("cosine", "uniform")
+#: Sampler dimensions used by the AO bounce (after the two of the pixel jitter).
+_DIM = 2
+
+
+def shade_ao(
+    scene: Scene,
+    origin: torch.Tensor,
+    direction: torch.Tensor,
+    forward: torch.Tensor,
+    pixel: torch.Tensor,
+    sample: int,
+    stream: int,
+    max_distance: float = math.inf,
+    ao_sampling: str = "cosine",
+) -> dict[str, torch.Tensor]:
+    """AO of camera rays; returns per-lane channels (N,C): color (AO as grey), albedo, normal, depth, position, mesh_id.
+
+    Raises:
+        ValueError: an unknown ``ao_sampling`` or a ``max_distance`` that is not > 0.
+    """
+    if ao_sampling not in AO_SAMPLING:
+        raise ValueError(f"unknown ao_sampling {ao_sampling!r}; available: {', '.join(AO_SAMPLING)}")
+    if not max_distance > 0:
+        raise ValueError(f"max_distance must be > 0, got {max_distance}")
+    hits = scene.trace(origin, direction)
+    si = scene.interaction(origin, direction, hits)
+    valid = si.valid
+    # Both normals on the side the camera ray came from.
+    n = torch.where(((si.n * direction).sum(1, keepdim=True) > 0), -si.n, si.n)
+    ns = torch.where(((si.ns * n).sum(1, keepdim=True) < 0), -si.ns, si.ns)
+    u = torch.stack([hash_uniform(pixel, sample, _DIM, stream), hash_uniform(pixel, sample, _DIM + 1, stream)], 1)
+    if ao_sampling == "cosine":
+        local = square_to_cosine_hemisphere(u.to(origin.dtype))
+        pdf = square_to_cosine_hemisphere_pdf(local)
+    else:
+        local = square_to_uniform_hemisphere(u.to(origin.dtype))
+        pdf = square_to_uniform_hemisphere_pdf(local)
+    wi = local_to_world(local, ns)
+    cos = local[:, 2]
+    # Directions below the geometric surface see the surface itself: they count as occluded.
+    above = valid & ((wi * n).sum(1) > 0) & (pdf > 0)
+    so, sd = spawn_rays(si.p, n, wi)
+    t_max = torch.full_like(cos, max_distance)
+    blocked = scene.occluded(so, sd, t_max)
+    weight = torch.where(above & ~blocked, cos / (math.pi * pdf.clamp(min=1e-30)), torch.zeros_like(cos))
+    ao = weight[:, None].expand(-1, 3)
+    depth = ((si.p - origin) * forward).sum(1, keepdim=True)
+    return {
+        "color": torch.where(valid[:, None], ao, torch.zeros_like(ao)),
+        "albedo": torch.where(valid[:, None], torch.ones_like(ao), torch.zeros_like(ao)),
+        "normal": torch.where(valid[:, None], ns, torch.zeros_like(ns)),
+        "depth": torch.where(valid[:, None], depth, torch.full_like(depth, math.inf)),
+        "position": si.p,
+        "mesh_id": si.shape_id[:, None].to(origin.dtype),
+    }

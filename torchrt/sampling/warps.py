@@ -12,9 +12,24 @@ import math
 import torch
 
 __all__ = [
+    "cosine_hemisphere_to_square",
+    "square_to_cosine_hemisphere",
+    "square_to_cosine_hemisphere_pdf",
+    "square_to_uniform_cone",
+    "square_to_uniform_cone_pdf",
     "square_to_uniform_disk_concentric",
     "square_to_uniform_disk_concentric_pdf",
+    "square_to_uniform_hemisphere",
+    "square_to_uniform_hemisphere_pdf",
+    "square_to_uniform_sphere",
+    "square_to_uniform_sphere_pdf",
+    "square_to_uniform_triangle",
+    "square_to_uniform_triangle_pdf",
+    "uniform_cone_to_square",
     "uniform_disk_concentric_to_square",
+    "uniform_hemisphere_to_square",
+    "uniform_sphere_to_square",
+    "uniform_triangle_to_square",
 ]
 
 
@@ -137,3 +152,95 @@ def square_to_cosine_hemisphere_pdf(v: torch.Tensor, check_domain: bool = False)
 def cosine_hemisphere_to_square(v: torch.Tensor) -> torch.Tensor:
     """Inverse of :func:`square_to_cosine_hemisphere` (the disk inverse of the direction's xy)."""
     return uniform_disk_concentric_to_square(v[:, :2])
+
+
+def square_to_uniform_sphere(u: torch.Tensor) -> torch.Tensor:
+    """Uniform directions on the unit sphere; density ``1 / (4 pi)`` per unit solid angle.
+
+    References:
+        pbrt-v4 ``SampleUniformSphere`` (``src/pbrt/util/sampling.h``).
+    """
+    z = 1.0 - 2.0 * u[:, 0]
+    r = torch.sqrt((1.0 - z * z).clamp(min=0.0))
+    phi = 2 * math.pi * u[:, 1]
+    return torch.stack([r * torch.cos(phi), r * torch.sin(phi), z], -1)
+
+
+def square_to_uniform_sphere_pdf(v: torch.Tensor, check_domain: bool = False) -> torch.Tensor:
+    """Density of :func:`square_to_uniform_sphere` per unit solid angle: ``1 / (4 pi)``."""
+    return torch.full(v.shape[:-1], 1.0 / (4 * math.pi), dtype=v.dtype, device=v.device)
+
+
+def uniform_sphere_to_square(v: torch.Tensor) -> torch.Tensor:
+    """Inverse of :func:`square_to_uniform_sphere`."""
+    phi = torch.atan2(v[:, 1], v[:, 0])
+    phi = torch.where(phi < 0, phi + 2 * math.pi, phi)
+    return torch.stack([(1.0 - v[:, 2]) / 2, phi / (2 * math.pi)], -1)
+
+
+def square_to_uniform_cone(u: torch.Tensor, cos_cutoff: torch.Tensor | float) -> torch.Tensor:
+    """Uniform directions in the cone of half-angle ``acos(cos_cutoff)`` about +z.
+
+    Density ``1 / (2 pi (1 - cos_cutoff))`` per unit solid angle. With ``cos_cutoff`` the cosine
+    of the half-angle a sphere subtends from a point (``sqrt(1 - (r/d)^2)``) this samples the
+    sphere light's cone (lesson L3).
+
+    References:
+        pbrt-v4 ``SampleUniformCone`` (``src/pbrt/util/sampling.h``).
+    """
+    cos_t = (1.0 - u[:, 0]) + u[:, 0] * cos_cutoff
+    sin_t = torch.sqrt((1.0 - cos_t * cos_t).clamp(min=0.0))
+    phi = 2 * math.pi * u[:, 1]
+    return torch.stack([sin_t * torch.cos(phi), sin_t * torch.sin(phi), cos_t], -1)
+
+
+def square_to_uniform_cone_pdf(
+    v: torch.Tensor, cos_cutoff: torch.Tensor | float, check_domain: bool = False
+) -> torch.Tensor:
+    """Density of :func:`square_to_uniform_cone` per unit solid angle (0 outside the cone when ``check_domain``)."""
+    c = torch.as_tensor(cos_cutoff, dtype=v.dtype, device=v.device)
+    pdf = (1.0 / (2 * math.pi * (1.0 - c).clamp(min=1e-30))).expand(v.shape[:-1])
+    return torch.where(v[..., 2] >= c, pdf, torch.zeros_like(pdf)) if check_domain else pdf
+
+
+def uniform_cone_to_square(v: torch.Tensor, cos_cutoff: torch.Tensor | float) -> torch.Tensor:
+    """Inverse of :func:`square_to_uniform_cone`."""
+    c = torch.as_tensor(cos_cutoff, dtype=v.dtype, device=v.device)
+    phi = torch.atan2(v[:, 1], v[:, 0])
+    phi = torch.where(phi < 0, phi + 2 * math.pi, phi)
+    return torch.stack([(1.0 - v[:, 2]) / (1.0 - c), phi / (2 * math.pi)], -1)
+
+
+def square_to_uniform_triangle(u: torch.Tensor) -> torch.Tensor:
+    """Uniform barycentrics ``(b1, b2)`` on a triangle (``b0 = 1 - b1 - b2``); density 2 per unit ``(b1, b2)`` area.
+
+    Heitz's low-distortion map: the square's diagonal halves fold onto the triangle.
+
+    References:
+        E. Heitz, "A Low-Distortion Map Between Triangle and Square", Technical report 2019;
+        pbrt-v4 ``SampleUniformTriangle``.
+    """
+    u0, u1 = u[:, 0], u[:, 1]
+    lower = u0 < u1
+    b0 = torch.where(lower, u0 / 2, u0 - u1 / 2)
+    b1 = torch.where(lower, u1 - u0 / 2, u1 / 2)
+    return torch.stack([b1, 1.0 - b0 - b1], -1)
+
+
+def square_to_uniform_triangle_pdf(b: torch.Tensor, check_domain: bool = False) -> torch.Tensor:
+    """Density of :func:`square_to_uniform_triangle` per unit ``(b1, b2)`` area: 2 inside the triangle."""
+    pdf = torch.full(b.shape[:-1], 2.0, dtype=b.dtype, device=b.device)
+    if check_domain:
+        inside = (b[..., 0] >= 0) & (b[..., 1] >= 0) & (b[..., 0] + b[..., 1] <= 1)
+        pdf = torch.where(inside, pdf, torch.zeros_like(pdf))
+    return pdf
+
+
+def uniform_triangle_to_square(b: torch.Tensor) -> torch.Tensor:
+    """Inverse of :func:`square_to_uniform_triangle` (pbrt-v4 ``InvertUniformTriangleSample``)."""
+    b1 = b[:, 0]
+    b0 = 1.0 - b[:, 0] - b[:, 1]
+    lower = b0 < b1  # the half of the square with u0 < u1
+    u0 = torch.where(lower, 2 * b0, b0 + b1)
+    u1 = torch.where(lower, b1 + b0, 2 * b1)
+    return torch.stack([u0, u1], -1)

@@ -7,7 +7,7 @@ import torch
 from torchrt.integrators.ao import shade_ao
 from torchrt.integrators.eyelight import shade_eyelight
 from torchrt.integrators.output import RenderOutput, lanes_to_image
-from torchrt.sampling.hashing import hash_uniform
+from torchrt.sampling.samplers import CAMERA_DIMENSIONS, SAMPLER_TYPES, Sampler
 from torchrt.scene.scene import Scene
 
 __all__ = ["INTEGRATORS", "SAMPLERS", "render"]
@@ -16,7 +16,7 @@ __all__ = ["INTEGRATORS", "SAMPLERS", "render"]
 INTEGRATORS = ("eyelight", "ao")
 #: Options each integrator accepts through ``render(**options)``.
 INTEGRATOR_OPTIONS = {"eyelight": (), "ao": ("max_distance", "ao_sampling")}
-SAMPLERS = ("independent",)
+SAMPLERS = SAMPLER_TYPES
 #: Channels taken from sample 0 so that they describe one consistent surface per pixel.
 _FIRST_SAMPLE = ("depth", "position", "mesh_id")
 
@@ -30,6 +30,7 @@ def render(
     frame: int = 0,
     camera: object | None = None,
     progress: bool = False,
+    batch_lanes: int = 1 << 18,
     **options: object,
 ) -> RenderOutput:
     """Render ``scene`` through its camera (or ``camera``).
@@ -43,6 +44,8 @@ def render(
         frame: frame index (decorrelates the random numbers of animation frames).
         camera: a :class:`~torchrt.camera.PerspectiveCamera` overriding the scene's.
         progress: show a progress bar over samples.
+        batch_lanes: (sample, pixel) lanes traced together; bounds memory. The image does not
+            depend on it (every sample value is a pure function of pixel, index and dimension).
         **options: integrator options (``ao``: ``max_distance`` (default inf), ``ao_sampling``
             ``"cosine"`` (default) or ``"uniform"``).
 
@@ -60,10 +63,12 @@ def render(
     if unknown:
         allowed = ", ".join(INTEGRATOR_OPTIONS[integrator]) or "none"
         raise ValueError(f"integrator {integrator!r} has no option {unknown[0]!r}; its options: {allowed}")
-    if sampler not in SAMPLERS:
-        raise ValueError(f"unknown sampler {sampler!r}; available: {', '.join(SAMPLERS)}")
     if int(spp) < 1:
         raise ValueError(f"spp must be >= 1, got {spp}")
+    if sampler not in SAMPLERS:
+        raise ValueError(f"unknown sampler {sampler!r}; available: {', '.join(SAMPLERS)}")
+    stream = seed * 1000003 + frame
+    sampler_obj = Sampler(sampler, spp=int(spp), seed=stream)
     cam = camera if camera is not None else scene.camera
     if cam is None:
         raise ValueError("the scene has no camera; pass camera=PerspectiveCamera(...)")
@@ -71,25 +76,36 @@ def render(
     pix = torch.arange(num, device=scene.device)
     forward = cam.world_from_camera[:3, 2].to(device=scene.device, dtype=scene.dtype)
     acc: dict[str, torch.Tensor] = {}
-    samples = range(int(spp))
+    # Several samples per batch: lanes are (sample, pixel) pairs, at most ``batch_lanes`` at once.
+    per_batch = max(1, min(int(spp), batch_lanes // num))
+    bar = None
     if progress:
         from tqdm import tqdm
 
-        samples = tqdm(samples, desc="render", unit="spp", leave=False)
-    stream = seed * 1000003 + frame
-    for s in samples:
-        u = torch.stack([hash_uniform(pix, s, 0, stream), hash_uniform(pix, s, 1, stream)], 1)
-        o, d = cam.generate_rays(pix, u)
+        bar = tqdm(total=int(spp), desc="render", unit="spp", leave=False)
+    for s0 in range(0, int(spp), per_batch):
+        k = min(per_batch, int(spp) - s0)
+        lane_pix = pix.repeat(k)
+        lane_s = torch.arange(s0, s0 + k, device=scene.device).repeat_interleave(num)
+        o, d = cam.generate_rays(
+            lane_pix, sampler_obj.get_2d(lane_pix, lane_s, 0), sampler_obj.get_2d(lane_pix, lane_s, 2)
+        )
         o, d = o.to(scene.dtype), d.to(scene.dtype)
         if integrator == "ao":
-            ch = shade_ao(scene, o, d, forward, pix, s, stream, **options)  # type: ignore[arg-type]
+            u = sampler_obj.get_2d(lane_pix, lane_s, CAMERA_DIMENSIONS)
+            ch = shade_ao(scene, o, d, forward, u, **options)  # type: ignore[arg-type]
         else:
             ch = shade_eyelight(scene, o, d, forward)
-        for k, v in ch.items():
-            if k in _FIRST_SAMPLE:
-                acc.setdefault(k, v)
+        for name, lanes in ch.items():
+            per_sample = lanes.reshape(k, num, -1)
+            if name in _FIRST_SAMPLE:
+                acc.setdefault(name, per_sample[0])
             else:
-                acc[k] = acc.get(k, 0) + v
+                acc[name] = acc.get(name, 0) + per_sample.sum(0)
+        if bar is not None:
+            bar.update(k)
+    if bar is not None:
+        bar.close()
     out = {k: (v if k in _FIRST_SAMPLE else v / spp) for k, v in acc.items()}
     # The contract's normal is unit length: renormalise the average (pixels no sample hit stay 0).
     out["normal"] = torch.nn.functional.normalize(out["normal"], dim=1)

@@ -62,3 +62,13 @@ def test_ao_options_errors():
         render(scene, integrator="ao", max_distance=0.0)
     with pytest.raises(ValueError, match="integrator 'eyelight' has no option 'max_distance'; its options: none"):
         render(scene, integrator="eyelight", max_distance=1.0)
+
+
+def test_sobol_ao_error_below_independent():
+    # L5's direction on the AO scene: at 16 spp, Sobol's squared error against a 256-spp
+    # reference is below independent sampling's (same ray budget).
+    scene = load_builtin("ao_bunny", resolution=(20, 20))
+    ref = render(scene, spp=256, integrator="ao", sampler="sobol", seed=99)["color"]
+    err = {k: float(((render(scene, spp=16, integrator="ao", sampler=k, seed=1)["color"] - ref) ** 2).mean())
+           for k in ("independent", "sobol")}  # fmt: skip
+    assert err["sobol"] < err["independent"], err

@@ -48,7 +48,7 @@ def test_render_errors(small_render):
     scene, _ = small_render
     with pytest.raises(ValueError, match="available: eyelight, ao"):
         render(scene, integrator="nope")
-    with pytest.raises(ValueError, match="available: independent"):
+    with pytest.raises(ValueError, match="available: independent, stratified, halton, sobol"):
         render(scene, sampler="sobolx")
     with pytest.raises(ValueError, match="spp"):
         render(scene, spp=0)
@@ -120,3 +120,13 @@ def test_cli_scene_file_with_overrides(tmp_path, capsys):
     capsys.readouterr()
     assert main(["render", str(cornell), "--set", "render.spp=0"]) == 2
     assert "render.spp: expected an integer >= 1" in capsys.readouterr().err
+
+
+def test_render_independent_of_batch_size():
+    scene = demo_scene(20, 14)
+    a = render(scene, spp=5, sampler="sobol", seed=2, batch_lanes=20 * 14 * 5)
+    b = render(scene, spp=5, sampler="sobol", seed=2, batch_lanes=20 * 14 * 2)
+    c = render(scene, spp=5, sampler="sobol", seed=2, batch_lanes=1)
+    for name in a:
+        torch.testing.assert_close(a[name], b[name], rtol=1e-6, atol=1e-7)
+        torch.testing.assert_close(a[name], c[name], rtol=1e-6, atol=1e-7)

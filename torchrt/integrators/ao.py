@@ -15,7 +15,6 @@ import torch
 
 from torchrt.geometry.frame import local_to_world
 from torchrt.geometry.offset import spawn_rays
-from torchrt.sampling.hashing import hash_uniform
 from torchrt.sampling.warps import (
     square_to_cosine_hemisphere,
     square_to_cosine_hemisphere_pdf,
@@ -27,8 +26,6 @@ from torchrt.scene.scene import Scene
 __all__ = ["AO_SAMPLING", "shade_ao"]
 
 AO_SAMPLING = ("cosine", "uniform")
-#: Sampler dimensions used by the AO bounce (after the two of the pixel jitter).
-_DIM = 2
 
 
 def shade_ao(
@@ -36,13 +33,13 @@ def shade_ao(
     origin: torch.Tensor,
     direction: torch.Tensor,
     forward: torch.Tensor,
-    pixel: torch.Tensor,
-    sample: int,
-    stream: int,
+    u: torch.Tensor,
     max_distance: float = math.inf,
     ao_sampling: str = "cosine",
 ) -> dict[str, torch.Tensor]:
     """AO of camera rays; returns per-lane channels (N,C): color (AO as grey), albedo, normal, depth, position, mesh_id.
+
+    ``u`` (N,2) are the bounce's sample values (from the render's sampler).
 
     Raises:
         ValueError: an unknown ``ao_sampling`` or a ``max_distance`` that is not > 0.
@@ -57,7 +54,6 @@ def shade_ao(
     # Both normals on the side the camera ray came from.
     n = torch.where(((si.n * direction).sum(1, keepdim=True) > 0), -si.n, si.n)
     ns = torch.where(((si.ns * n).sum(1, keepdim=True) < 0), -si.ns, si.ns)
-    u = torch.stack([hash_uniform(pixel, sample, _DIM, stream), hash_uniform(pixel, sample, _DIM + 1, stream)], 1)
     if ao_sampling == "cosine":
         local = square_to_cosine_hemisphere(u.to(origin.dtype))
         pdf = square_to_cosine_hemisphere_pdf(local)

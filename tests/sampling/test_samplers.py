@@ -1,0 +1,82 @@
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from scipy import stats
+
+from torchrt.sampling.samplers import SAMPLER_TYPES, Sampler
+
+
+@pytest.mark.parametrize("name", SAMPLER_TYPES)
+def test_deterministic_progressive_and_in_range(name):
+    s = Sampler(name, spp=16, seed=3)
+    pix = torch.arange(500)
+    a = torch.stack([s.get_2d(pix, i, 4) for i in range(16)])
+    perm = torch.randperm(500, generator=torch.Generator().manual_seed(0))
+    b = torch.stack([s.get_2d(pix[perm], i, 4) for i in range(16)])
+    assert torch.equal(a[:, perm], b)  # any lane order
+    assert torch.equal(s.get_2d(pix, 7, 4), a[7])  # sample i alone equals sample i of a run (progressive)
+    assert float(a.min()) >= 0.0 and float(a.max()) < 1.0 and a.dtype == torch.float32
+    assert not torch.equal(Sampler(name, 16, seed=4).get_2d(pix, 0, 4), a[0])  # the seed matters
+    assert not torch.equal(s.get_2d(pix, 0, 6), a[0])  # dimension pairs differ
+
+
+@pytest.mark.parametrize("name", SAMPLER_TYPES)
+def test_uniform_over_pixels_and_dimensions(name):
+    s = Sampler(name, spp=16, seed=1)
+    pix = torch.arange(4000)
+    for dim in (0, 4, 12):
+        pts = torch.cat([s.get_2d(pix, i, dim) for i in range(4)])
+        cells = (pts[:, 0] * 10).long() * 10 + (pts[:, 1] * 10).long()
+        counts = torch.bincount(cells, minlength=100).numpy()
+        assert stats.chisquare(counts).pvalue > 0.001, (name, dim)
+
+
+@pytest.mark.parametrize("block", [0, 1, 5])
+def test_sobol_elementary_intervals(block):
+    # Lesson L6: 32 consecutive samples (an aligned block) of one pixel form a (0,5,2)-net:
+    # every elementary interval 1x32, 2x16, 4x8, 8x4, 16x2, 32x1 holds exactly one point.
+    s = Sampler("sobol", spp=32, seed=9)
+    pix = torch.tensor([12345])
+    pts = torch.cat([s.get_2d(pix, block * 32 + i, 8) for i in range(32)]).double()
+    for a in range(6):
+        nx, ny = 2**a, 2 ** (5 - a)
+        cell = (pts[:, 0] * nx).long() * ny + (pts[:, 1] * ny).long()
+        assert torch.equal(torch.bincount(cell, minlength=32), torch.ones(32, dtype=torch.int64)), (nx, ny)
+
+
+def test_stratified_one_sample_per_stratum():
+    s = Sampler("stratified", spp=12, seed=2)  # a 3 x 4 grid
+    pix = torch.arange(50)
+    pts = torch.stack([s.get_2d(pix, i, 2) for i in range(12)])  # (12, 50, 2)
+    cell = (pts[..., 0] * 3).long() * 4 + (pts[..., 1] * 4).long()
+    for p in range(50):
+        assert sorted(cell[:, p].tolist()) == list(range(12))
+
+
+def test_low_discrepancy_lowers_error_l5_direction():
+    # A smooth 2D integrand with a known integral, 16 spp per pixel over 2000 pixels.
+    def f(p):
+        return torch.exp(-((p[:, 0] - 0.3) ** 2 + (p[:, 1] - 0.6) ** 2) * 4)
+
+    exact = math.pi / 4 * (math.erf(1.4) + math.erf(0.6)) * (math.erf(1.2) + math.erf(0.8)) / 4
+    pix = torch.arange(2000)
+    mse = {}
+    for name in SAMPLER_TYPES:
+        s = Sampler(name, spp=16, seed=5)
+        est = torch.stack([f(s.get_2d(pix, i, 4).double()) for i in range(16)]).mean(0)
+        mse[name] = float(((est - exact) ** 2).mean())
+    for name in ("stratified", "halton", "sobol"):
+        assert mse[name] < 0.5 * mse["independent"], mse
+    assert mse["sobol"] < mse["independent"] / 10, mse
+
+
+def test_errors_and_warnings():
+    with pytest.raises(ValueError, match="available: independent, stratified, halton, sobol"):
+        Sampler("pmj03")
+    with pytest.raises(ValueError, match="spp must be >= 1"):
+        Sampler("stratified", spp=0)
+    with pytest.warns(UserWarning, match="not a power of two"):
+        Sampler("sobol", spp=12)

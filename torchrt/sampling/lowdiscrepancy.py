@@ -1,0 +1,158 @@
+"""Low-discrepancy building blocks on int64 tensors holding 32-bit values.
+
+All functions are pure and elementwise: a point depends only on its index and a seed, so
+any prefix of a pixel's samples is the same however many are asked for.
+
+References:
+    B. Burley, "Practical Hash-based Owen Scrambling", JCGT 9(4), 2020.
+    S. Laine, T. Karras, "Stratified Sampling for Stochastic Transparency", EGSR 2011 (the hash).
+    A. Kensler, "Correlated Multi-Jittered Sampling", Pixar Technical Memo 13-01, 2013 (permute).
+    I. M. Sobol', "On the distribution of points in a cube ...", 1967; pbrt-v4 ``util/lowdiscrepancy.h``.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from torchrt.sampling.hashing import pcg_hash
+
+__all__ = [
+    "owen_scramble",
+    "permutation_element",
+    "radical_inverse",
+    "reverse_bits32",
+    "scrambled_radical_inverse",
+    "sobol_2d",
+    "to_unit_float",
+]
+
+_MASK = 0xFFFFFFFF
+#: Direction numbers of Sobol dimension 1: each row of Pascal's triangle mod 2 (v_k = v_{k-1} ^ v_{k-1} >> 1).
+_SOBOL_DIM1 = [1 << 31]
+for _ in range(31):
+    _SOBOL_DIM1.append(_SOBOL_DIM1[-1] ^ (_SOBOL_DIM1[-1] >> 1))
+
+
+def reverse_bits32(x: torch.Tensor) -> torch.Tensor:
+    """Reverse the 32 bits of each value (int64 tensor holding unsigned 32-bit values).
+
+    Example:
+        >>> hex(int(reverse_bits32(torch.tensor([1]))[0]))
+        '0x80000000'
+    """
+    x = x & _MASK
+    x = ((x >> 1) & 0x55555555) | ((x & 0x55555555) << 1)
+    x = ((x >> 2) & 0x33333333) | ((x & 0x33333333) << 2)
+    x = ((x >> 4) & 0x0F0F0F0F) | ((x & 0x0F0F0F0F) << 4)
+    x = ((x >> 8) & 0x00FF00FF) | ((x & 0x00FF00FF) << 8)
+    return ((x >> 16) | (x << 16)) & _MASK
+
+
+def _laine_karras(x: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
+    """Burley's improved Laine-Karras hash: each bit depends only on the bits below it (an Owen tree in reverse)."""
+    x = (x + seed) & _MASK
+    x = x ^ ((x * 0x6C50B47C) & _MASK)
+    x = x ^ ((x * 0xB82F1E52) & _MASK)
+    x = x ^ ((x * 0xC7AFE638) & _MASK)
+    return x ^ ((x * 0x8D22F6E6) & _MASK)
+
+
+def owen_scramble(x: torch.Tensor, seed: torch.Tensor | int) -> torch.Tensor:
+    """Hash-based Owen scrambling of 32-bit fixed-point values (Burley 2020, Listing 3).
+
+    A random binary tree of flips: bit ``k`` (from the top) is flipped by a hash of the bits above it,
+    which keeps every (0,m,2)-net a net while decorrelating its points.
+    """
+    s = torch.as_tensor(seed, dtype=torch.int64, device=x.device) & _MASK
+    return reverse_bits32(_laine_karras(reverse_bits32(x), s))
+
+
+def sobol_2d(index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The first two Sobol dimensions (van der Corput and Pascal) of ``index`` as 32-bit fixed point."""
+    x = reverse_bits32(index)
+    y = torch.zeros_like(index)
+    i = index & _MASK
+    for k in range(32):
+        y = y ^ torch.where(((i >> k) & 1) == 1, _SOBOL_DIM1[k], 0)
+    return x, y
+
+
+def to_unit_float(x: torch.Tensor) -> torch.Tensor:
+    """32-bit fixed point to float32 in ``[0, 1)``, never 1.0 (24 bits kept)."""
+    return (x >> 8).to(torch.float32) * (1.0 / (1 << 24))
+
+
+def permutation_element(i: torch.Tensor, n: int, seed: torch.Tensor) -> torch.Tensor:
+    """Element ``i`` of a random permutation of ``0..n-1`` chosen by ``seed`` (Kensler 2013).
+
+    The permutation is a bijection on the next power of two; values ``>= n`` are cycled until
+    they land below ``n`` (a fixed number of rounds, each masked, so no data-dependent loop).
+    """
+    w = n - 1
+    for shift in (1, 2, 4, 8, 16):
+        w |= w >> shift
+    p = seed & _MASK
+    out = i.clone()
+    todo = torch.ones_like(i, dtype=torch.bool)
+    for _ in range(64):  # P(no success in 64 rounds) < 2^-64 since n > (w+1)/2
+        v = out
+        v = v ^ p
+        v = (v * 0xE170893D) & _MASK
+        v = v ^ (p >> 16)
+        v = v ^ ((v & w) >> 4)
+        v = v ^ (p >> 8)
+        v = (v * 0x0929EB3F) & _MASK
+        v = v ^ (p >> 23)
+        v = v ^ ((v & w) >> 1)
+        v = (v * (1 | (p >> 27))) & _MASK
+        v = (v * 0x6935FA69) & _MASK
+        v = v ^ ((v & w) >> 11)
+        v = (v * 0x74DCB303) & _MASK
+        v = v ^ ((v & w) >> 2)
+        v = (v * 0x9E501CC3) & _MASK
+        v = v ^ ((v & w) >> 2)
+        v = (v * 0xC860A3DF) & _MASK
+        v = v & w
+        v = v ^ (v >> 5)
+        out = torch.where(todo, v, out)
+        todo = todo & (out >= n)
+        if not bool(todo.any()):
+            break
+    return (out + p) % n
+
+
+def radical_inverse(base: int, index: torch.Tensor) -> torch.Tensor:
+    """Radical inverse of ``index`` in ``base`` (float64 in [0, 1)).
+
+    Example:
+        >>> radical_inverse(2, torch.tensor([1, 2, 3])).tolist()
+        [0.5, 0.25, 0.75]
+    """
+    return scrambled_radical_inverse(base, index, None)
+
+
+def scrambled_radical_inverse(base: int, index: torch.Tensor, seed: torch.Tensor | None) -> torch.Tensor:
+    """Radical inverse with each digit permuted by a hash of (seed, digit position, digits so far).
+
+    This is Owen scrambling in base ``base`` (a nested random digit permutation); ``seed=None``
+    gives the plain radical inverse. Float64 in ``[0, 1)``.
+    """
+    result = torch.zeros(index.shape, dtype=torch.float64, device=index.device)
+    inv = 1.0 / base
+    scale = inv
+    rest = index.clone()
+    prefix = torch.zeros_like(index)
+    for k in range(64):
+        if scale < 1e-17:
+            break
+        digit = rest % base
+        if seed is not None:
+            h = pcg_hash((seed ^ pcg_hash((prefix * 0x9E3779B9 + k) & _MASK)) & _MASK)
+            digit = permutation_element(digit, base, h)
+            prefix = (prefix * base + (rest % base)) & _MASK
+        result = result + digit.double() * scale
+        rest = rest // base
+        scale *= inv
+        if seed is None and not bool((rest > 0).any()):
+            break
+    return result.clamp(max=1.0 - 2.0**-53)

@@ -152,6 +152,19 @@ def _info(args: argparse.Namespace) -> int:
     return 0
 
 
+def _study(args: argparse.Namespace) -> int:
+    from torchrt.study import format_table, run_study, to_json
+
+    results = run_study(args.lesson or None, quick=args.quick, cache_dir=args.cache_dir, progress=True,
+                        out_dir=args.out_dir)  # fmt: skip
+    print(format_table(results))
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(to_json(results))
+        print(f"wrote {args.json}")
+    return 0 if all(r.agrees for r in results) else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``torchrt`` command."""
     from torchrt.render import INTEGRATORS, SAMPLERS
@@ -179,6 +192,13 @@ def main(argv: list[str] | None = None) -> int:
     i.add_argument("scene")
     i.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     i.set_defaults(func=_info)
+    st = sub.add_parser("study", help="run the lessons of the talk and print the reproduction table")
+    st.add_argument("--quick", action="store_true", help="small images and references (about a minute)")
+    st.add_argument("--lesson", action="append", help="a lesson id (L1, L2, L5, L6, L7, L8, L13); repeatable")
+    st.add_argument("--json", type=Path, help="also write the results as JSON")
+    st.add_argument("--cache-dir", type=Path, help="where references are cached (default ~/.cache/torchrt/references)")
+    st.add_argument("--out-dir", type=Path, help="where L7 writes its pattern plots (default: the cache dir)")
+    st.set_defaults(func=_study)
     args = ap.parse_args(argv)
     from torchrt.scene.scene import SceneError
 

@@ -68,7 +68,10 @@ def render(
     if sampler not in SAMPLERS:
         raise ValueError(f"unknown sampler {sampler!r}; available: {', '.join(SAMPLERS)}")
     stream = seed * 1000003 + frame
-    sampler_obj = Sampler(sampler, spp=int(spp), seed=stream)
+    cam = camera if camera is not None else scene.camera
+    if cam is None:
+        raise ValueError("the scene has no camera; pass camera=PerspectiveCamera(...)")
+    sampler_obj = Sampler(sampler, spp=int(spp), seed=stream, width=cam.width, height=cam.height)
     cam = camera if camera is not None else scene.camera
     if cam is None:
         raise ValueError("the scene has no camera; pass camera=PerspectiveCamera(...)")

@@ -48,7 +48,7 @@ def test_render_errors(small_render):
     scene, _ = small_render
     with pytest.raises(ValueError, match="available: eyelight, ao"):
         render(scene, integrator="nope")
-    with pytest.raises(ValueError, match="available: independent, stratified, halton, sobol"):
+    with pytest.raises(ValueError, match="available: independent, stratified, halton, sobol, pmj02, zsobol"):
         render(scene, sampler="sobolx")
     with pytest.raises(ValueError, match="spp"):
         render(scene, spp=0)

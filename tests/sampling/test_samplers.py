@@ -9,9 +9,13 @@ from scipy import stats
 from torchrt.sampling.samplers import SAMPLER_TYPES, Sampler
 
 
+def make(name, spp=16, seed=0):
+    return Sampler(name, spp=spp, seed=seed, width=64, height=64)  # 4096 pixels (zsobol needs the size)
+
+
 @pytest.mark.parametrize("name", SAMPLER_TYPES)
 def test_deterministic_progressive_and_in_range(name):
-    s = Sampler(name, spp=16, seed=3)
+    s = make(name, spp=16, seed=3)
     pix = torch.arange(500)
     a = torch.stack([s.get_2d(pix, i, 4) for i in range(16)])
     perm = torch.randperm(500, generator=torch.Generator().manual_seed(0))
@@ -19,13 +23,13 @@ def test_deterministic_progressive_and_in_range(name):
     assert torch.equal(a[:, perm], b)  # any lane order
     assert torch.equal(s.get_2d(pix, 7, 4), a[7])  # sample i alone equals sample i of a run (progressive)
     assert float(a.min()) >= 0.0 and float(a.max()) < 1.0 and a.dtype == torch.float32
-    assert not torch.equal(Sampler(name, 16, seed=4).get_2d(pix, 0, 4), a[0])  # the seed matters
+    assert not torch.equal(make(name, 16, seed=4).get_2d(pix, 0, 4), a[0])  # the seed matters
     assert not torch.equal(s.get_2d(pix, 0, 6), a[0])  # dimension pairs differ
 
 
 @pytest.mark.parametrize("name", SAMPLER_TYPES)
 def test_uniform_over_pixels_and_dimensions(name):
-    s = Sampler(name, spp=16, seed=1)
+    s = make(name, spp=16, seed=1)
     pix = torch.arange(4000)
     for dim in (0, 4, 12):
         pts = torch.cat([s.get_2d(pix, i, dim) for i in range(4)])
@@ -34,11 +38,22 @@ def test_uniform_over_pixels_and_dimensions(name):
         assert stats.chisquare(counts).pvalue > 0.001, (name, dim)
 
 
+def _is_net(pts: torch.Tensor, m: int) -> bool:
+    """Every elementary interval 2^a x 2^(m-a) holds exactly one of the 2^m points."""
+    for a in range(m + 1):
+        nx, ny = 2**a, 2 ** (m - a)
+        cell = (pts[:, 0] * nx).long() * ny + (pts[:, 1] * ny).long()
+        if not torch.equal(torch.bincount(cell, minlength=2**m), torch.ones(2**m, dtype=torch.int64)):
+            return False
+    return True
+
+
+@pytest.mark.parametrize("name", ["sobol", "pmj02"])
 @pytest.mark.parametrize("block", [0, 1, 5])
-def test_sobol_elementary_intervals(block):
+def test_sobol_elementary_intervals(name, block):
     # Lesson L6: 32 consecutive samples (an aligned block) of one pixel form a (0,5,2)-net:
     # every elementary interval 1x32, 2x16, 4x8, 8x4, 16x2, 32x1 holds exactly one point.
-    s = Sampler("sobol", spp=32, seed=9)
+    s = Sampler(name, spp=32, seed=9)
     pix = torch.tensor([12345])
     pts = torch.cat([s.get_2d(pix, block * 32 + i, 8) for i in range(32)]).double()
     for a in range(6):
@@ -65,18 +80,56 @@ def test_low_discrepancy_lowers_error_l5_direction():
     pix = torch.arange(2000)
     mse = {}
     for name in SAMPLER_TYPES:
-        s = Sampler(name, spp=16, seed=5)
+        s = make(name, spp=16, seed=5)
         est = torch.stack([f(s.get_2d(pix, i, 4).double()) for i in range(16)]).mean(0)
         mse[name] = float(((est - exact) ** 2).mean())
-    for name in ("stratified", "halton", "sobol"):
+    for name in ("stratified", "halton", "sobol", "pmj02"):
         assert mse[name] < 0.5 * mse["independent"], mse
     assert mse["sobol"] < mse["independent"] / 10, mse
 
 
 def test_errors_and_warnings():
-    with pytest.raises(ValueError, match="available: independent, stratified, halton, sobol"):
+    with pytest.raises(ValueError, match="available: independent, stratified, halton, sobol, pmj02, zsobol"):
         Sampler("pmj03")
     with pytest.raises(ValueError, match="spp must be >= 1"):
         Sampler("stratified", spp=0)
     with pytest.warns(UserWarning, match="not a power of two"):
         Sampler("sobol", spp=12)
+
+
+@pytest.mark.parametrize("name", ["sobol", "pmj02"])
+def test_nets_from_4_to_1024_points(name):
+    s = Sampler(name, spp=1024, seed=4)
+    pix = torch.tensor([77])
+    pts = torch.cat([s.get_2d(pix, i, 2) for i in range(1024)]).double()
+    for m in range(2, 11):
+        if name == "pmj02":
+            assert _is_net(pts[: 2**m], m), m  # every prefix of 2^m points (progressive)
+        elif m < 10:
+            assert _is_net(pts[2**m : 2 ** (m + 1)], m), m  # aligned blocks (the index is shuffled)
+        else:
+            assert _is_net(pts, m)
+
+
+def test_pmj02_prefixes_progressively_stratified():
+    # Between powers of two the points fill new strata: the first n points occupy n distinct
+    # cells of the 1D stratification into 2^ceil(log2 n) strata, in both coordinates.
+    s = Sampler("pmj02", spp=64, seed=6)
+    pix = torch.tensor([3])
+    pts = torch.cat([s.get_2d(pix, i, 0) for i in range(64)]).double()
+    for n in range(2, 65):
+        strata = 2 ** math.ceil(math.log2(n))
+        for c in range(2):
+            cells = (pts[:n, c] * strata).long()
+            assert len(set(cells.tolist())) == n, (n, c)
+
+
+def test_independent_is_not_a_net():
+    s = Sampler("independent", spp=32, seed=9)
+    pts = torch.cat([s.get_2d(torch.tensor([1]), i, 8) for i in range(32)]).double()
+    assert not _is_net(pts, 5)
+
+
+def test_zsobol_needs_resolution():
+    with pytest.raises(ValueError, match="needs the image width and height"):
+        Sampler("zsobol", spp=4)

@@ -1,0 +1,62 @@
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from torchrt.cli import main
+from torchrt.sampling.samplers import Sampler
+from torchrt.study import LESSONS, high_frequency_fraction, l2_star_discrepancy, run_study
+
+
+@pytest.fixture(scope="module")
+def quick_results(tmp_path_factory):
+    cache = tmp_path_factory.mktemp("refs")
+    return run_study(quick=True, cache_dir=cache), cache
+
+
+def test_every_lesson_direction_agrees(quick_results):
+    results, _ = quick_results
+    assert [r.lesson for r in results] == list(LESSONS)
+    bad = [(r.lesson, r.torchrt_figure) for r in results if not r.agrees]
+    assert not bad, bad
+    by = {r.lesson: r for r in results}
+    assert by["L1"].numbers["variance_ratio"] > 1.2
+    assert -1.3 < by["L2"].numbers["variance_slope"] < -0.7
+    assert by["L5"].numbers["variance_ratio_16spp"] > 1.2
+    assert by["L13"].numbers["six"] == pytest.approx(17.5) and by["L13"].numbers["twelve"] == pytest.approx(9.25)
+
+
+def test_references_are_cached_and_reused(quick_results):
+    _, cache = quick_results
+    files = sorted(cache.glob("ao_bunny-*.exr"))
+    assert len(files) == 1  # one reference serves L1, L2, L5, L8
+    again = run_study(["L2"], quick=True, cache_dir=cache)
+    assert again[0].numbers["variance_slope"] == pytest.approx(
+        next(r for r in quick_results[0] if r.lesson == "L2").numbers["variance_slope"]
+    )
+    assert (cache / "patterns" / "pattern_sobol.png").is_file()
+
+
+def test_metrics_can_fail():
+    # Controls: white noise has about 3/4 of its energy above half Nyquist; a smooth ramp has almost none.
+    g = torch.Generator().manual_seed(0)
+    assert high_frequency_fraction(torch.rand(64, 64, generator=g)) > 0.6
+    ramp = torch.linspace(0, 1, 64)[None, :].expand(64, 64)
+    assert high_frequency_fraction(ramp) < 0.05
+    clumped = torch.full((64, 2), 0.5) + torch.rand(64, 2, generator=g) * 0.01
+    spread = torch.cat([Sampler("sobol", spp=64).get_2d(torch.tensor([0]), i, 0) for i in range(64)])
+    assert l2_star_discrepancy(clumped) > 5 * l2_star_discrepancy(spread)
+
+
+def test_cli_study_json(tmp_path, capsys):
+    out = tmp_path / "study.json"
+    assert main(["study", "--quick", "--lesson", "L6", "--lesson", "L13", "--json", str(out),
+                 "--cache-dir", str(tmp_path)]) == 0  # fmt: skip
+    text = capsys.readouterr().out
+    assert "| L6 | 32 points |" in text and "| L13 |" in text
+    rows = json.loads(out.read_text())
+    assert [r["lesson"] for r in rows] == ["L6", "L13"] and all(r["agrees"] for r in rows)
+    with pytest.raises(ValueError, match="unknown lesson 'L99'; available: L1"):
+        run_study(["L99"])

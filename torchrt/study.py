@@ -1,0 +1,324 @@
+"""The lessons of the talk as functions that measure themselves (shared/LESSONS.md).
+
+Each ``lesson_*`` renders or samples both sides with the same ray budget, compares against a
+converged reference made by torchrt itself (cached on disk as EXR, reproducible from its
+seed), and returns a :class:`LessonResult` with the numbers, the seed's figure and whether the
+direction agrees. ``run_study`` runs a selection; ``torchrt study`` prints the table.
+
+"Variance" is the image's mean per-pixel squared error against the reference, as in the talk;
+"mean error" is the mean absolute per-pixel error.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+
+from torchrt.render import render
+from torchrt.sampling.samplers import Sampler
+from torchrt.scene.builtin import load_builtin
+
+__all__ = ["LESSONS", "LessonResult", "format_table", "reference", "run_study"]
+
+DEFAULT_CACHE = Path.home() / ".cache" / "torchrt" / "references"
+
+
+@dataclass
+class LessonResult:
+    """One row of the reproduction table."""
+
+    lesson: str
+    scene: str
+    seed_figure: str
+    torchrt_figure: str
+    agrees: bool
+    numbers: dict[str, float] = field(default_factory=dict)
+    seconds: float = 0.0
+    rays: int = 0
+    note: str = ""
+
+
+def reference(
+    scene: str, resolution: tuple[int, int], spp: int, cache_dir: Path | None, **options: object
+) -> torch.Tensor:
+    """A converged AO reference image (1,3,H,W) rendered by torchrt (Sobol, seed 12345), cached as EXR."""
+    key = json.dumps({"scene": scene, "res": resolution, "spp": spp, **{k: str(v) for k, v in options.items()}},
+                     sort_keys=True)  # fmt: skip
+    name = hashlib.sha1(key.encode()).hexdigest()[:16]
+    path = (cache_dir or DEFAULT_CACHE) / f"{scene}-{name}.exr"
+    if path.is_file():
+        from torchrt.io.exr import read_exr
+
+        return read_exr(path)["color"]
+    img = render(load_builtin(scene, resolution=resolution), spp=spp, integrator="ao", sampler="sobol", seed=12345,
+                 **options)["color"]  # fmt: skip
+    from torchrt.io.exr import write_exr
+
+    write_exr(path, {"color": img}, metadata={"key": key})
+    return img
+
+
+def _ao(scene: str, res: tuple[int, int], spp: int, sampler: str, seed: int, **options: object) -> torch.Tensor:
+    return render(load_builtin(scene, resolution=res), spp=spp, integrator="ao", sampler=sampler, seed=seed,
+                  **options)["color"]  # fmt: skip
+
+
+def _mse(a: torch.Tensor, b: torch.Tensor) -> float:
+    return float(((a - b) ** 2).mean())
+
+
+def _slope(xs: list[float], ys: list[float]) -> float:
+    """Least-squares slope of log(y) against log(x)."""
+    lx = torch.tensor([math.log(x) for x in xs], dtype=torch.float64)
+    ly = torch.tensor([math.log(max(y, 1e-300)) for y in ys], dtype=torch.float64)
+    lx = lx - lx.mean()
+    return float((lx * (ly - ly.mean())).sum() / (lx * lx).sum())
+
+
+def _setup(quick: bool) -> tuple[tuple[int, int], int, int]:
+    """Resolution, reference spp and number of seeds averaged."""
+    return ((32, 32), 256, 2) if quick else ((96, 96), 2048, 4)
+
+
+def lesson_l1(quick: bool = False, cache_dir: Path | None = None) -> LessonResult:
+    """L1: uniform vs cosine-weighted hemisphere sampling for AO at 4 spp."""
+    t0 = time.perf_counter()
+    res, ref_spp, seeds = _setup(quick)
+    ref = reference("ao_bunny", res, ref_spp, cache_dir)
+
+    def stats(mode: str, spp: int) -> tuple[float, float]:
+        imgs = [_ao("ao_bunny", res, spp, "independent", s, ao_sampling=mode) for s in range(seeds)]
+        return (sum(float((i - ref).abs().mean()) for i in imgs) / seeds, sum(_mse(i, ref) for i in imgs) / seeds)
+
+    err_u, var_u = stats("uniform", 4)
+    err_c, var_c = stats("cosine", 4)
+    equal = None
+    for n in range(4, 17):
+        if stats("uniform", n)[1] <= var_c:
+            equal = n
+            break
+    ratio = var_u / var_c
+    fig = f"error {err_u:.3f} -> {err_c:.3f}; variance {var_u:.4f} -> {var_c:.4f} ({ratio:.2f}x); " + (
+        f"{equal} uniform spp ~ 4 cosine spp" if equal else "more than 16 uniform spp ~ 4 cosine spp"
+    )
+    rays = res[0] * res[1] * 2 * seeds * (8 + sum(range(4, (equal or 16) + 1)))
+    seed = "error 0.302 -> 0.229; variance 0.0912 -> 0.0524 (1.74x); 7 uniform spp ~ 4 cosine"
+    return LessonResult("L1", "ao_bunny", seed,
+                        fig, ratio > 1.0 and err_c < err_u,
+                        {"variance_ratio": ratio, "error_uniform": err_u, "error_cosine": err_c,
+                         "uniform_spp_equal_to_4_cosine": float(equal or 17)},
+                        time.perf_counter() - t0, rays)  # fmt: skip
+
+
+def lesson_l2(quick: bool = False, cache_dir: Path | None = None) -> LessonResult:
+    """L2: with independent samples variance falls as 1/N and error as 1/sqrt(N)."""
+    t0 = time.perf_counter()
+    res, ref_spp, seeds = _setup(quick)
+    ref = reference("ao_bunny", res, ref_spp, cache_dir)
+    spps = [1, 2, 4, 8] if quick else [1, 2, 4, 8, 16, 32]
+    var = [sum(_mse(_ao("ao_bunny", res, n, "independent", 100 + s), ref) for s in range(seeds)) / seeds for n in spps]
+    v_slope = _slope(spps, var)
+    e_slope = _slope(spps, [math.sqrt(v) for v in var])
+    fig = f"variance slope {v_slope:.2f}, RMSE slope {e_slope:.2f} over spp {spps[0]}..{spps[-1]}"
+    return LessonResult("L2", "ao_bunny", "2x samples = 1/2 variance (slope -1); 4x samples = 1/2 error (slope -1/2)",
+                        fig, -1.3 < v_slope < -0.7 and -0.65 < e_slope < -0.35,
+                        {"variance_slope": v_slope, "error_slope": e_slope}, time.perf_counter() - t0,
+                        res[0] * res[1] * 2 * seeds * sum(spps))  # fmt: skip
+
+
+def lesson_l5(quick: bool = False, cache_dir: Path | None = None) -> LessonResult:
+    """L5: low-discrepancy (Sobol-Owen) vs independent samples at 16 spp; AO stands in for the area light."""
+    t0 = time.perf_counter()
+    res, ref_spp, seeds = _setup(quick)
+    ref = reference("ao_bunny", res, ref_spp, cache_dir)
+    spps = [2, 4, 8, 16]
+    out = {}
+    for name in ("independent", "sobol"):
+        out[name] = [sum(_mse(_ao("ao_bunny", res, n, name, 200 + s), ref) for s in range(seeds)) / seeds for n in spps]
+    ratio = out["independent"][-1] / out["sobol"][-1]
+    slopes = {k: _slope(spps, [math.sqrt(v) for v in vs]) for k, vs in out.items()}
+    fig = (f"variance {ratio:.2f}x lower at 16 spp; RMSE slope independent {slopes['independent']:.2f}, "
+           f"sobol {slopes['sobol']:.2f}")  # fmt: skip
+    seed = "variance 2.57x lower; ~2.5x rays to halve error (instead of 4x)"
+    return LessonResult("L5", "ao_bunny (AO stand-in)", seed,
+                        fig, ratio > 1.2 and slopes["sobol"] < slopes["independent"],
+                        {"variance_ratio_16spp": ratio, "error_slope_independent": slopes["independent"],
+                         "error_slope_sobol": slopes["sobol"]}, time.perf_counter() - t0,
+                        res[0] * res[1] * 2 * seeds * 2 * sum(spps),
+                        "the area-light integrator arrives with issue 5; AO stands in")  # fmt: skip
+
+
+def is_net(points: torch.Tensor, m: int) -> dict[str, bool]:
+    """Which elementary-interval splits ``2^a x 2^(m-a)`` of ``2^m`` points hold exactly one point each."""
+    out = {}
+    for a in range(m + 1):
+        nx, ny = 2**a, 2 ** (m - a)
+        cell = (points[:, 0] * nx).long() * ny + (points[:, 1] * ny).long()
+        out[f"{nx}x{ny}"] = bool(torch.equal(torch.bincount(cell, minlength=2**m), torch.ones(2**m, dtype=torch.int64)))
+    return out
+
+
+def lesson_l6(quick: bool = False, cache_dir: Path | None = None) -> LessonResult:
+    """L6: 32 points stratified as 1x32, 2x16, ..., 32x1 (the (0,2)-sequence property)."""
+    t0 = time.perf_counter()
+    pix = torch.tensor([0])
+    ok = {}
+    for name in ("sobol", "pmj02", "independent"):
+        s = Sampler(name, spp=32, seed=1)
+        ok[name] = all(is_net(torch.cat([s.get_2d(pix, i, 0) for i in range(32)]).double(), 5).values())
+    fig = ", ".join(f"{k}: {'all 6 splits' if v else 'fails'}" for k, v in ok.items())
+    return LessonResult("L6", "32 points", "(0,2)-sequence property holds for every elementary interval", fig,
+                        ok["sobol"] and ok["pmj02"] and not ok["independent"], {k: float(v) for k, v in ok.items()},
+                        time.perf_counter() - t0)  # fmt: skip
+
+
+def l2_star_discrepancy(points: torch.Tensor) -> float:
+    """L2-star discrepancy of points in [0,1]^2 (Warnock's closed form)."""
+    p = points.double()
+    n = p.shape[0]
+    a = (1 - p**2).prod(1).sum() / n
+    b = (1 - torch.maximum(p[:, None, :], p[None, :, :])).prod(2).sum() / n**2
+    return float(torch.sqrt((1.0 / 9.0 - a / 2.0 * 1.0 + b).clamp(min=0)))
+
+
+def pattern_image(points: torch.Tensor, size: int = 256) -> torch.Tensor:
+    """A (1,3,size,size) plot of 2D points: the first quarter red, the next quarter green, the rest white."""
+    img = torch.zeros(1, 3, size, size)
+    n = points.shape[0]
+    colors = torch.tensor([[1.0, 0.2, 0.2], [0.2, 1.0, 0.2], [0.9, 0.9, 0.9], [0.9, 0.9, 0.9]])
+    ix = (points[:, 0] * (size - 2)).long() + 1
+    iy = ((1 - points[:, 1]) * (size - 2)).long() + 1
+    for i in range(n - 1, -1, -1):
+        c = colors[min(4 * i // n, 3)]
+        img[0, :, iy[i] - 1 : iy[i] + 2, ix[i] - 1 : ix[i] + 2] = c[:, None, None]
+    return img
+
+
+def lesson_l7(quick: bool = False, cache_dir: Path | None = None, out_dir: Path | None = None) -> LessonResult:
+    """L7: what patterns look like (PNG plots) and their discrepancy (L2-star) at 256 points."""
+    t0 = time.perf_counter()
+    from torchrt.io.png import write_png
+
+    pix = torch.tensor([0])
+    disc = {}
+    folder = out_dir or (cache_dir or DEFAULT_CACHE) / "patterns"
+    for name in ("independent", "stratified", "halton", "sobol", "pmj02"):
+        s = Sampler(name, spp=256, seed=2)
+        pts = torch.cat([s.get_2d(pix, i, 0) for i in range(256)])
+        disc[name] = l2_star_discrepancy(pts)
+        write_png(folder / f"pattern_{name}.png", pattern_image(pts), srgb=False)
+    fig = (
+        "L2* discrepancy at 256 points: " + ", ".join(f"{k} {v:.4f}" for k, v in disc.items()) + f"; plots in {folder}"
+    )
+    agrees = all(disc[k] < disc["independent"] for k in ("stratified", "halton", "sobol", "pmj02"))
+    return LessonResult("L7", "sample plots", "qualitative: low discrepancy, blue noise, progressive prefixes", fig,
+                        agrees, disc, time.perf_counter() - t0)  # fmt: skip
+
+
+def high_frequency_fraction(err: torch.Tensor) -> float:
+    """Fraction of the error image's energy above half the Nyquist frequency (radially)."""
+    e = err.double() - err.double().mean()
+    f = torch.fft.fftshift(torch.fft.fft2(e)).abs() ** 2
+    h, w = e.shape
+    fy = (torch.arange(h) - h // 2).double() / h
+    fx = (torch.arange(w) - w // 2).double() / w
+    r = torch.sqrt(fy[:, None] ** 2 + fx[None, :] ** 2)
+    return float(f[r > 0.25].sum() / f.sum().clamp(min=1e-300))
+
+
+def lesson_l8(quick: bool = False, cache_dir: Path | None = None) -> LessonResult:
+    """L8: screen-space blue noise (ZSobol) vs per-pixel scrambled Sobol at equal spp."""
+    t0 = time.perf_counter()
+    res, ref_spp, seeds = _setup(quick)
+    ref = reference("ao_bunny", res, ref_spp, cache_dir)
+    hf, err = {}, {}
+    for name in ("sobol", "zsobol"):
+        imgs = [_ao("ao_bunny", res, 1, name, 300 + s) for s in range(seeds * 2)]
+        err[name] = sum(float((i - ref).abs().mean()) for i in imgs) / len(imgs)
+        hf[name] = sum(high_frequency_fraction((i - ref)[0, 0]) for i in imgs) / len(imgs)
+    ratio = err["zsobol"] / err["sobol"]
+    fig = (f"mean error ratio zsobol/sobol {ratio:.2f}; high-frequency error energy {hf['sobol']:.2f} -> "
+           f"{hf['zsobol']:.2f}")  # fmt: skip
+    return LessonResult("L8", "ao_bunny, 1 spp", "same numeric error, error spectrum pushed to high frequencies", fig,
+                        0.8 < ratio < 1.25 and hf["zsobol"] > hf["sobol"],
+                        {"error_ratio": ratio, "hf_sobol": hf["sobol"], "hf_zsobol": hf["zsobol"]},
+                        time.perf_counter() - t0, res[0] * res[1] * 2 * seeds * 4)  # fmt: skip
+
+
+def lesson_l13(quick: bool = False, cache_dir: Path | None = None) -> LessonResult:
+    """L13: f(x) = 1 for x < 0.999, else 100: one rare large sample dominates the estimate."""
+    t0 = time.perf_counter()
+    exact = 0.999 + 0.001 * 100
+    six = (5 * 1 + 100) / 6
+    twelve = (11 * 1 + 100) / 12
+    var = 0.999 * 1 + 0.001 * 100**2 - exact**2
+    n = 100_000 if quick else 1_000_000
+    s = Sampler("independent", spp=1, seed=7)
+    x = s.get_1d(torch.arange(n), 0, 0).double()
+    f = torch.where(x < 0.999, 1.0, 100.0)
+    est = float(f.mean())
+    p_outlier_6 = 1 - 0.999**6
+    fig = (f"(1,1,1,1,1,100) -> {six:.2f}, with 6 more ones -> {twelve:.2f}; exact {exact:.3f}; "
+           f"variance of f {var:.2f} (std error {math.sqrt(var / 6):.2f} at 6 samples; "
+           f"P(a 100 among 6) = {p_outlier_6:.2%}); "
+           f"{n:,} samples give {est:.3f}")  # fmt: skip
+    agrees = abs(six - 17.5) < 1e-9 and abs(twelve - 9.25) < 1e-9 and abs(est - exact) < 5 * math.sqrt(var / n)
+    return LessonResult("L13", "1D function, integral 1.099", "6 samples (1,1,1,1,1,100) give 17.5; 12 give 9.25", fig,
+                        agrees, {"six": six, "twelve": twelve, "variance": var, "mc_estimate": est},
+                        time.perf_counter() - t0, n)  # fmt: skip
+
+
+LESSONS: dict[str, Callable[..., LessonResult]] = {
+    "L1": lesson_l1, "L2": lesson_l2, "L5": lesson_l5, "L6": lesson_l6, "L7": lesson_l7, "L8": lesson_l8,
+    "L13": lesson_l13,
+}  # fmt: skip
+
+
+def run_study(
+    lessons: list[str] | None = None,
+    quick: bool = False,
+    cache_dir: Path | None = None,
+    progress: bool = False,
+    out_dir: Path | None = None,
+) -> list[LessonResult]:
+    """Run the selected lessons (default: all of :data:`LESSONS`).
+
+    Raises:
+        ValueError: an unknown lesson id (the message lists the available ones).
+    """
+    names = lessons or list(LESSONS)
+    unknown = [n for n in names if n not in LESSONS]
+    if unknown:
+        raise ValueError(f"unknown lesson {unknown[0]!r}; available: {', '.join(LESSONS)}")
+    results = []
+    for name in names:
+        if progress:
+            print(f"running {name} ...", flush=True)
+        kwargs = {"out_dir": out_dir} if name == "L7" else {}
+        results.append(LESSONS[name](quick=quick, cache_dir=cache_dir, **kwargs))
+    return results
+
+
+def format_table(results: list[LessonResult]) -> str:
+    """The reproduction table in markdown."""
+    rows = [
+        "| lesson | scene | seed figure | torchrt figure | direction agrees | time s |",
+        "|---|---|---|---|---|---:|",
+    ]
+    for r in results:
+        note = f" ({r.note})" if r.note else ""
+        rows.append(f"| {r.lesson} | {r.scene} | {r.seed_figure} | {r.torchrt_figure}{note} | "
+                    f"{'yes' if r.agrees else 'NO'} | {r.seconds:.1f} |")  # fmt: skip
+    return "\n".join(rows)
+
+
+def to_json(results: list[LessonResult]) -> str:
+    """The results as JSON."""
+    return json.dumps([asdict(r) for r in results], indent=1)

@@ -295,16 +295,20 @@ def main() -> None:
         write_section(args.out, "rays", "Ray casting: torchrt vs Embree", args, text)
 
 
-def write_section(path: Path, key: str, title: str, args, text: str) -> None:
+def write_section(
+    path: Path, key: str, title: str, args, text: str, command: str | None = None, options: str | None = None
+) -> None:
     """Replace (or append) the generated section ``key`` of the results file."""
-    options = f"{args.res}x{args.res} rays, best of {args.repeats}"
-    if key == "sweep":
-        command = f"--sweep --res {args.res} --repeats {args.repeats}"
-    else:
-        command, options = "", f"leaf size {args.leaf_size}, {args.bins} bins, " + options
+    if command is None or options is None:
+        options = f"{args.res}x{args.res} rays, best of {args.repeats}"
+        if key == "sweep":
+            command = f"--sweep --res {args.res} --repeats {args.repeats}"
+        else:
+            command, options = "", f"leaf size {args.leaf_size}, {args.bins} bins, " + options
     section = (
         f"<!-- bench_{key} -->\n## {title}\n\nMachine: {machine()}.\n"
-        f"Command: `python benchmarks/bench_rays.py {command}` ({options}).\n\n{text}\n<!-- /bench_{key} -->\n"
+        f"Command: `python benchmarks/{'bench_samplers.py' if key == 'samplers' else 'bench_rays.py'} {command}` "
+        f"({options}).\n\n{text}\n<!-- /bench_{key} -->\n"
     )
     old = path.read_text() if path.exists() else "# Benchmark results\n"
     if f"<!-- bench_{key} -->" in old:

@@ -31,6 +31,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_rays.py --out benchmarks/RESULTS.md
+	$(BIN)/python benchmarks/bench_samplers.py --out benchmarks/RESULTS.md
 
 clean:
 	rm -rf $(VENV) out

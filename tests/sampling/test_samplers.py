@@ -133,3 +133,31 @@ def test_independent_is_not_a_net():
 def test_zsobol_needs_resolution():
     with pytest.raises(ValueError, match="needs the image width and height"):
         Sampler("zsobol", spp=4)
+
+
+def _rmse_slope(name: str, f, exact: float) -> float:
+    spps = [4, 8, 16, 32, 64, 128, 256]
+    pix = torch.arange(300)  # 300 pixels = 300 independent scrambles
+    s = make(name, spp=256, seed=8)
+    pts = torch.stack([s.get_2d(pix, i, 6).double() for i in range(256)])  # (256, 300, 2)
+    vals = f(pts.reshape(-1, 2)).reshape(256, 300)
+    rmse = [float(((vals[:n].mean(0) - exact) ** 2).mean().sqrt()) for n in spps]
+    x = torch.log(torch.tensor(spps, dtype=torch.float64))
+    y = torch.log(torch.tensor(rmse, dtype=torch.float64))
+    x = x - x.mean()
+    return float((x * (y - y.mean())).sum() / (x * x).sum())
+
+
+SMOOTH = (lambda p: torch.exp(-((p[:, 0] - 0.3) ** 2 + (p[:, 1] - 0.6) ** 2) * 4),
+          math.pi / 4 * (math.erf(1.4) + math.erf(0.6)) * (math.erf(1.2) + math.erf(0.8)) / 4)  # fmt: skip
+DISK = (lambda p: (((p[:, 0] - 0.5) ** 2 + (p[:, 1] - 0.5) ** 2) < 0.16).double(), math.pi * 0.16)
+
+
+@pytest.mark.parametrize(("integrand", "steeper"), [(SMOOTH, -0.8), (DISK, -0.62)], ids=["smooth", "discontinuous"])
+def test_convergence_slopes(integrand, steeper):
+    # Independent samples converge as N^-1/2; Owen-scrambled (0,2) points clearly faster
+    # (about N^-1 and beyond on smooth integrands, N^-3/4 on a discontinuity).
+    f, exact = integrand
+    assert -0.6 < _rmse_slope("independent", f, exact) < -0.4
+    for name in ("sobol", "pmj02"):
+        assert _rmse_slope(name, f, exact) < steeper, name

@@ -121,6 +121,20 @@ def permutation_element(i: torch.Tensor, n: int, seed: torch.Tensor) -> torch.Te
     return (out + p) % n
 
 
+_TABLES: dict[int, torch.Tensor] = {}
+
+
+def _permutation_table(base: int) -> torch.Tensor | None:
+    """All permutations of ``0..base-1`` as a (base!, base) table for bases up to 5, else None."""
+    if base > 5:
+        return None
+    if base not in _TABLES:
+        import itertools
+
+        _TABLES[base] = torch.tensor(list(itertools.permutations(range(base))), dtype=torch.int64)
+    return _TABLES[base]
+
+
 def radical_inverse(base: int, index: torch.Tensor) -> torch.Tensor:
     """Radical inverse of ``index`` in ``base`` (float64 in [0, 1)).
 
@@ -135,7 +149,7 @@ def scrambled_radical_inverse(base: int, index: torch.Tensor, seed: torch.Tensor
     """Radical inverse with each digit permuted by a hash of (seed, digit position, digits so far).
 
     This is Owen scrambling in base ``base`` (a nested random digit permutation); ``seed=None``
-    gives the plain radical inverse. Float64 in ``[0, 1)``.
+    gives the plain radical inverse. Float64 in ``[0, 1)``, exact to the 25 bits a float32 sample keeps.
     """
     result = torch.zeros(index.shape, dtype=torch.float64, device=index.device)
     inv = 1.0 / base
@@ -143,12 +157,16 @@ def scrambled_radical_inverse(base: int, index: torch.Tensor, seed: torch.Tensor
     rest = index.clone()
     prefix = torch.zeros_like(index)
     for k in range(64):
-        if scale < 1e-17:
+        if scale < 2.0**-25:  # beyond float32 resolution (samples are float32)
             break
         digit = rest % base
         if seed is not None:
             h = pcg_hash((seed ^ pcg_hash((prefix * 0x9E3779B9 + k) & _MASK)) & _MASK)
-            digit = permutation_element(digit, base, h)
+            table = _permutation_table(base)
+            if table is not None:  # small bases: all b! permutations, picked by the hash
+                digit = table.to(index.device)[h % table.shape[0], digit]
+            else:
+                digit = permutation_element(digit, base, h)
             prefix = (prefix * base + (rest % base)) & _MASK
         result = result + digit.double() * scale
         rest = rest // base

@@ -5,13 +5,12 @@ from __future__ import annotations
 import re
 
 import numpy as np
+import OpenEXR
 import pytest
 import torch
 
 from torchrt.integrators.output import CHANNELS, RenderOutput
 from torchrt.io import EXR_CHANNELS, read_exr, read_exr_metadata, write_exr
-
-OpenEXR = pytest.importorskip("OpenEXR")
 
 H, W = 7, 5
 

@@ -306,6 +306,21 @@ class Scene:
         check_shape(t, [n], "t_max")
         return t.contiguous()
 
+    def _prepare(
+        self,
+        origins: torch.Tensor,
+        directions: torch.Tensor,
+        t_max: torch.Tensor | float | None,
+        t_min: torch.Tensor | float,
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Check a query's rays; lanes with a non-finite or zero ray get an empty interval (they miss)."""
+        t_max_t = self._check_rays(origins, directions, t_max)
+        t_min_t = torch.as_tensor(t_min, dtype=self.dtype, device=self.device).expand(origins.shape[0]).contiguous()
+        ok = torch.isfinite(origins).all(1) & torch.isfinite(directions).all(1) & (directions != 0).any(1)
+        o = torch.where(ok[:, None], origins, torch.zeros_like(origins))
+        d = torch.where(ok[:, None], directions, torch.ones_like(directions))
+        return o, d, t_min_t, torch.where(ok, t_max_t, torch.full_like(t_max_t, -1.0))
+
     def trace(
         self,
         origins: torch.Tensor,
@@ -329,14 +344,8 @@ class Scene:
             :class:`~torchrt.records.Hits` with ``t``, ``prim_id`` (-1 on a miss) and ``uv``
             (triangle barycentrics, or the sphere's ``(phi/2pi, theta/pi)``).
         """
-        t_max_t = self._check_rays(origins, directions, t_max)
-        t_min_t = torch.as_tensor(t_min, dtype=self.dtype, device=self.device).expand(origins.shape[0]).contiguous()
-        ok = torch.isfinite(origins).all(1) & torch.isfinite(directions).all(1) & (directions != 0).any(1)
-        o = torch.where(ok[:, None], origins, torch.zeros_like(origins))
-        d = torch.where(ok[:, None], directions, torch.ones_like(directions))
-        t_max_t = torch.where(ok, t_max_t, torch.full_like(t_max_t, -1.0))
-        data = self._ready()
-        t, prim, uv = traverse(data, o, d, t_min_t, t_max_t, any_hit=False, compile=compile)
+        o, d, t_min_t, t_max_t = self._prepare(origins, directions, t_max, t_min)
+        t, prim, uv = traverse(self._ready(), o, d, t_min_t, t_max_t, any_hit=False, compile=compile)
         num_tri = self._tri.shape[0]
         is_sph = prim >= num_tri
         if bool(is_sph.any()):
@@ -362,12 +371,7 @@ class Scene:
         Returns:
             (N,) bool.
         """
-        t_max_t = self._check_rays(origins, directions, t_max)
-        t_min_t = torch.as_tensor(t_min, dtype=self.dtype, device=self.device).expand(origins.shape[0]).contiguous()
-        ok = torch.isfinite(origins).all(1) & torch.isfinite(directions).all(1) & (directions != 0).any(1)
-        o = torch.where(ok[:, None], origins, torch.zeros_like(origins))
-        d = torch.where(ok[:, None], directions, torch.ones_like(directions))
-        t_max_t = torch.where(ok, t_max_t, torch.full_like(t_max_t, -1.0))
+        o, d, t_min_t, t_max_t = self._prepare(origins, directions, t_max, t_min)
         _, prim, _ = traverse(self._ready(), o, d, t_min_t, t_max_t, any_hit=True, compile=compile)
         return prim >= 0
 

@@ -23,10 +23,15 @@ CACHE = Path(os.environ.get("TORCHRT_CACHE", Path.home() / ".cache" / "torchrt" 
 RES = (32, 32) if QUICK else (128, 128)"""
 
 NB1 = [
-    ("md", "# Monte Carlo basics and ambient occlusion (lessons L1, L2)\n\nAmbient occlusion of the bunny with "
-     "uniform and cosine-weighted hemisphere sampling at the same ray budget, against a converged torchrt reference."),
+    (
+        "md",
+        "# Monte Carlo basics and ambient occlusion (lessons L1, L2)\n\nAmbient occlusion of the bunny with "
+        "uniform and cosine-weighted hemisphere sampling at the same ray budget, against a converged torchrt reference.",
+    ),
     ("code", HEAD),
-    ("code", """from torchrt.study import reference
+    (
+        "code",
+        """from torchrt.study import reference
 
 ref = reference("ao_bunny", RES, 256 if QUICK else 2048, CACHE)
 scene = load_builtin("ao_bunny", resolution=RES)
@@ -34,25 +39,37 @@ imgs = {k: render(scene, spp=4, integrator="ao", ao_sampling=k, seed=1)["color"]
 fig, ax = plt.subplots(1, 3, figsize=(12, 4))
 for a, (title, img) in zip(ax, [("reference", ref), *imgs.items()]):
     a.imshow(img[0].permute(1, 2, 0).clamp(0, 1)); a.set_title(title); a.axis("off")
-{k: float(((v - ref) ** 2).mean()) for k, v in imgs.items()}"""),
+{k: float(((v - ref) ** 2).mean()) for k, v in imgs.items()}""",
+    ),
     ("md", "## L2: variance against the sample count (independent samples)"),
-    ("code", """spps = [1, 2, 4, 8] if QUICK else [1, 2, 4, 8, 16, 32]
+    (
+        "code",
+        """spps = [1, 2, 4, 8] if QUICK else [1, 2, 4, 8, 16, 32]
 var = [float(((render(scene, spp=n, integrator="ao", seed=7)["color"] - ref) ** 2).mean()) for n in spps]
 plt.figure(figsize=(4, 3)); plt.loglog(spps, var, "o-", label="measured")
 plt.loglog(spps, [var[0] / n for n in spps], "--", label="1/N"); plt.xlabel("spp"); plt.ylabel("variance"); plt.legend()
-var"""),
+var""",
+    ),
     ("md", "## The lesson table"),
-    ("code", """from torchrt.study import format_table, run_study
+    (
+        "code",
+        """from torchrt.study import format_table, run_study
 from IPython.display import Markdown
 
-Markdown(format_table(run_study(["L1", "L2", "L13"], quick=QUICK, cache_dir=CACHE)))"""),
+Markdown(format_table(run_study(["L1", "L2", "L13"], quick=QUICK, cache_dir=CACHE)))""",
+    ),
 ]
 
 NB2 = [
-    ("md", "# Sample patterns (lessons L6, L7, L8)\n\nPoint sets of every sampler, the elementary intervals of "
-     "32 Sobol and pmj02 points, and the screen-space error spectrum of ZSobol."),
+    (
+        "md",
+        "# Sample patterns (lessons L6, L7, L8)\n\nPoint sets of every sampler, the elementary intervals of "
+        "32 Sobol and pmj02 points, and the screen-space error spectrum of ZSobol.",
+    ),
     ("code", HEAD),
-    ("code", """from torchrt.sampling.samplers import SAMPLER_TYPES, Sampler
+    (
+        "code",
+        """from torchrt.sampling.samplers import SAMPLER_TYPES, Sampler
 
 pix = torch.tensor([0])
 fig, ax = plt.subplots(1, len(SAMPLER_TYPES), figsize=(3 * len(SAMPLER_TYPES), 3))
@@ -60,9 +77,12 @@ for a, name in zip(ax, SAMPLER_TYPES):
     s = Sampler(name, spp=256, seed=2, width=16, height=16)
     pts = torch.cat([s.get_2d(pix, i, 0) for i in range(256)])
     a.scatter(pts[:64, 0], pts[:64, 1], s=4, c="red"); a.scatter(pts[64:, 0], pts[64:, 1], s=2, c="gray")
-    a.set_title(name); a.set_aspect("equal"); a.set_xticks([]); a.set_yticks([])"""),
+    a.set_title(name); a.set_aspect("equal"); a.set_xticks([]); a.set_yticks([])""",
+    ),
     ("md", "## L6: 32 points, every elementary interval 2^a x 2^(5-a) holds one point"),
-    ("code", """from torchrt.study import is_net
+    (
+        "code",
+        """from torchrt.study import is_net
 
 s = Sampler("pmj02", spp=32, seed=1)
 pts = torch.cat([s.get_2d(pix, i, 0) for i in range(32)]).double()
@@ -72,12 +92,16 @@ for a, k in zip(ax, range(6)):
     for i in range(1, nx): a.axvline(i / nx, lw=0.5, c="gray")
     for j in range(1, ny): a.axhline(j / ny, lw=0.5, c="gray")
     a.scatter(pts[:, 0], pts[:, 1], s=6); a.set_title(f"{nx}x{ny}"); a.set_xticks([]); a.set_yticks([])
-is_net(pts, 5)"""),
+is_net(pts, 5)""",
+    ),
     ("md", "## L7, L8: discrepancy and the screen-space error spectrum"),
-    ("code", """from torchrt.study import format_table, run_study
+    (
+        "code",
+        """from torchrt.study import format_table, run_study
 from IPython.display import Markdown
 
-Markdown(format_table(run_study(["L6", "L7", "L8"], quick=QUICK, cache_dir=CACHE, out_dir=CACHE / "patterns")))"""),
+Markdown(format_table(run_study(["L6", "L7", "L8"], quick=QUICK, cache_dir=CACHE, out_dir=CACHE / "patterns")))""",
+    ),
 ]
 
 

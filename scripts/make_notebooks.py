@@ -26,7 +26,8 @@ NB1 = [
     (
         "md",
         "# Monte Carlo basics and ambient occlusion (lessons L1, L2)\n\nAmbient occlusion of the bunny with "
-        "uniform and cosine-weighted hemisphere sampling at the same ray budget, against a converged torchrt reference.",
+        "uniform and cosine-weighted hemisphere sampling at the same ray budget, "
+        "against a converged torchrt reference.",
     ),
     ("code", HEAD),
     (

@@ -1,4 +1,4 @@
-"""Lights: sampling routines from a shading point (pdfs per unit solid angle)."""
+"""Lights: sampling routines from a shading point (pdfs per unit solid angle) and light selection."""
 
 from torchrt.lights.sampling import (
     LightSample,
@@ -10,9 +10,14 @@ from torchrt.lights.sampling import (
     triangle_area_pdf,
     triangle_area_sample,
 )
+from torchrt.lights.selection import LIGHT_SAMPLERS, PowerLightSampler, UniformLightSampler, make_light_sampler
 
 __all__ = [
+    "LIGHT_SAMPLERS",
     "LightSample",
+    "PowerLightSampler",
+    "UniformLightSampler",
+    "make_light_sampler",
     "point_light_sample",
     "sphere_area_pdf",
     "sphere_area_sample",

@@ -179,7 +179,7 @@ class Scene:
         if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
             raise SceneError(f"{name or 'mesh'}: holds no triangles")
         normals = None
-        if (smooth and "vertex_normals" in mesh._cache) or (smooth and mesh.vertex_normals is not None):
+        if smooth:
             normals = torch.as_tensor(mesh.vertex_normals.copy())
         return self.add_mesh(torch.as_tensor(mesh.vertices.copy()), torch.as_tensor(mesh.faces.copy()), normals, name)
 

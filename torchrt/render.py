@@ -19,7 +19,10 @@ from torchrt.integrators.path import PathOptions, shade_path
 from torchrt.sampling.samplers import CAMERA_DIMENSIONS, SAMPLER_TYPES, Sampler
 from torchrt.scene.scene import Scene
 
-__all__ = ["INTEGRATORS", "OUTLIER_METHODS", "SAMPLERS", "PassInfo", "RenderInterrupted", "render"]
+__all__ = [
+    "INTEGRATORS", "OUTLIER_METHODS", "SAMPLERS", "PassInfo", "RenderInterrupted", "SampleBlock", "merge_samples",
+    "render", "render_samples",
+]  # fmt: skip
 
 #: Integrators available now ("direct" is the path tracer with ``max_depth = 2``, as Mitsuba's).
 INTEGRATORS = ("path", "direct", "eyelight", "ao")
@@ -119,6 +122,65 @@ def render(
             names), spp < 1, no camera, or a checkpoint made by a different render.
         RenderInterrupted: Ctrl-C during the render (after the checkpoint, if any, is written).
     """
+    job = _prepare(
+        scene, spp, integrator, sampler, seed, frame, camera, adaptive, clamp, clamp_mode, clamp_indirect_only,
+        outliers, options,
+    )  # fmt: skip
+    adaptive, cam, num, shade, key = job.adaptive, job.cam, job.num, job.shade, job.key
+    if resume is not None and adaptive is not None and adaptive.mode == "budget":
+        raise ValueError("resume is supported for uniform and quality-driven renders, not the budget mode")
+    acc = _Accumulator(num, scene.device, cascade=job.cascade)
+    if resume is not None:
+        if outliers is not None:
+            raise ValueError("resume does not restore the outlier cascades; render without outliers to resume")
+        acc.restore(resume, key, cam)
+    saver = _Checkpointer(checkpoint, checkpoint_every, key, acc, cam)
+    bar = None
+    total = int(spp) * num if adaptive is None or adaptive.mode == "budget" else None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, desc="render", unit="sample", unit_scale=True, leave=False)
+    if bar is not None:
+        bar.update(int(acc.count.sum()))
+    try:
+        if adaptive is None:
+            per_batch = max(1, min(int(spp), batch_lanes // num))
+            for s0 in range(int(acc.count.min()), int(spp), per_batch):
+                n = torch.full((num,), min(per_batch, int(spp) - s0), dtype=torch.int64, device=scene.device)
+                acc.run_pass(shade, n, batch_lanes, bar)
+                saver.tick()
+                _report(callback, acc, cam, n > 0)
+        else:
+            _adaptive_passes(acc, shade, adaptive, int(spp), num, batch_lanes, bar, callback, cam, saver)
+    except KeyboardInterrupt:
+        saver.save()
+        raise RenderInterrupted(acc.output(cam), saver.path) from None
+    finally:
+        if bar is not None:
+            bar.close()
+    saver.save()
+    return acc.output(cam)
+
+
+@dataclass(frozen=True)
+class _Job:
+    """A validated render: ``shade(pixels, sample indices)`` gives each lane's channels."""
+
+    adaptive: AdaptiveOptions | None
+    cam: Any
+    num: int
+    shade: Callable[[torch.Tensor, torch.Tensor], dict[str, torch.Tensor]]
+    key: str
+    cascade: bool
+
+
+def _prepare(
+    scene: Scene, spp: int, integrator: str, sampler: str, seed: int, frame: int, camera: object | None,
+    adaptive: AdaptiveOptions | str | None, clamp: float | None, clamp_mode: str, clamp_indirect_only: bool,
+    outliers: str | None, options: dict[str, object],
+) -> _Job:  # fmt: skip
+    """Check :func:`render`'s arguments and build the per-lane shading function (raises ValueError)."""
     if integrator not in INTEGRATORS:
         raise ValueError(f"unknown integrator {integrator!r}; available: {', '.join(INTEGRATORS)}")
     unknown = sorted(set(options) - set(INTEGRATOR_OPTIONS[integrator]))
@@ -139,8 +201,6 @@ def render(
         adaptive = AdaptiveOptions(mode=adaptive)
     if outliers not in OUTLIER_METHODS:
         raise ValueError(f"unknown outliers method {outliers!r}; available: {', '.join(map(str, OUTLIER_METHODS))}")
-    if resume is not None and adaptive is not None and adaptive.mode == "budget":
-        raise ValueError("resume is supported for uniform and quality-driven renders, not the budget mode")
     cam = camera if camera is not None else scene.camera
     if cam is None:
         raise ValueError("the scene has no camera; pass camera=PerspectiveCamera(...)")
@@ -178,42 +238,102 @@ def render(
         ch.pop("indirect", None)
         return ch
 
-    acc = _Accumulator(num, scene.device, cascade=outliers == "zirr")
     # A checkpoint may be continued to more samples unless the sampler's points depend on spp.
     spp_key = spp if sampler in ("stratified", "zsobol") else "any"
     key = _render_key(scene, cam, spp_key, integrator, sampler, seed, frame, adaptive, clamp, clamp_mode,
                       clamp_indirect_only, outliers, options)  # fmt: skip
-    if resume is not None:
-        if outliers is not None:
-            raise ValueError("resume does not restore the outlier cascades; render without outliers to resume")
-        acc.restore(resume, key, cam)
-    saver = _Checkpointer(checkpoint, checkpoint_every, key, acc, cam)
-    bar = None
-    total = int(spp) * num if adaptive is None or adaptive.mode == "budget" else None
-    if progress:
-        from tqdm import tqdm
+    return _Job(adaptive, cam, num, shade, key, outliers == "zirr")
 
-        bar = tqdm(total=total, desc="render", unit="sample", unit_scale=True, leave=False)
-    if bar is not None:
-        bar.update(int(acc.count.sum()))
-    try:
-        if adaptive is None:
-            per_batch = max(1, min(int(spp), batch_lanes // num))
-            for s0 in range(int(acc.count.min()), int(spp), per_batch):
-                n = torch.full((num,), min(per_batch, int(spp) - s0), dtype=torch.int64, device=scene.device)
-                acc.run_pass(shade, n, batch_lanes, bar)
-                saver.tick()
-                _report(callback, acc, cam, n > 0)
-        else:
-            _adaptive_passes(acc, shade, adaptive, int(spp), num, batch_lanes, bar, callback, cam, saver)
-    except KeyboardInterrupt:
-        saver.save()
-        raise RenderInterrupted(acc.output(cam), saver.path) from None
-    finally:
-        if bar is not None:
-            bar.close()
-    saver.save()
-    return acc.output(cam)
+
+@dataclass(frozen=True)
+class SampleBlock:
+    """The raw samples of sample indices ``start <= s < stop`` of every pixel (a unit of distributed work).
+
+    Attributes:
+        start: first sample index.
+        stop: one past the last.
+        channels: name -> (stop - start, P, C) float32 lanes, rank-major (rank j is sample
+            ``start + j`` of every pixel, pixels in raster order).
+    """
+
+    start: int
+    stop: int
+    channels: dict[str, torch.Tensor]
+
+
+def _render_args(spp: int, kwargs: dict[str, Any]) -> tuple[Any, ...]:
+    """Split :func:`render`-style keyword arguments into those of ``_prepare`` and the integrator options."""
+    known = {"integrator": "path", "sampler": "independent", "seed": 0, "frame": 0, "camera": None,
+             "clamp": None, "clamp_mode": "luminance", "clamp_indirect_only": False, "outliers": None}  # fmt: skip
+    args = {k: kwargs.pop(k, v) for k, v in known.items()}
+    for banned in ("adaptive", "resume", "checkpoint", "callback"):
+        if kwargs.get(banned) is not None:
+            raise ValueError(f"{banned!r} is not available for sample blocks (uniform renders only)")
+        kwargs.pop(banned, None)
+    kwargs.pop("checkpoint_every", None)
+    kwargs.pop("progress", None)
+    batch_lanes = int(kwargs.pop("batch_lanes", 1 << 18))
+    prep = (spp, args["integrator"], args["sampler"], args["seed"], args["frame"], args["camera"], None,
+            args["clamp"], args["clamp_mode"], args["clamp_indirect_only"], args["outliers"], kwargs)  # fmt: skip
+    return prep, batch_lanes
+
+
+def render_samples(scene: Scene, start: int, stop: int, spp: int = 1, **kwargs: Any) -> SampleBlock:
+    """Render sample indices ``[start, stop)`` of every pixel, unmerged (see :func:`merge_samples`).
+
+    Every sample is a pure function of (pixel, sample index, dimension, seed), so blocks rendered
+    anywhere, in any order and batch size, merge into exactly the image of :func:`render`.
+
+    Args:
+        scene: the scene.
+        start: first sample index (>= 0).
+        stop: one past the last (<= ``spp``).
+        spp: the render's total samples per pixel (some samplers' points depend on it).
+        **kwargs: :func:`render`'s arguments and integrator options, uniform sampling only.
+
+    Raises:
+        ValueError: a bad range, or an argument :func:`render` rejects.
+    """
+    prep, batch_lanes = _render_args(spp, dict(kwargs))
+    if not 0 <= int(start) < int(stop) <= int(spp):
+        raise ValueError(f"sample range must satisfy 0 <= start < stop <= spp ({spp}), got [{start}, {stop})")
+    job = _prepare(scene, *prep)
+    pix_all = torch.arange(job.num, device=scene.device)
+    per = max(1, batch_lanes // job.num)
+    parts: dict[str, list[torch.Tensor]] = {}
+    for j0 in range(int(start), int(stop), per):
+        ranks = range(j0, min(int(stop), j0 + per))
+        lane_pix = pix_all.repeat(len(ranks))
+        lane_s = torch.tensor(list(ranks), device=scene.device).repeat_interleave(job.num)
+        for name, v in job.shade(lane_pix, lane_s).items():
+            parts.setdefault(name, []).append(v.float().reshape(len(ranks), job.num, -1))
+    return SampleBlock(int(start), int(stop), {k: torch.cat(v) for k, v in parts.items()})
+
+
+def merge_samples(scene: Scene, blocks: list[SampleBlock], spp: int = 1, **kwargs: Any) -> RenderOutput:
+    """Merge sample blocks (any order given; merged by sample index) into the RenderOutput of :func:`render`.
+
+    Raises:
+        ValueError: blocks that overlap or leave a gap in ``[0, spp)``.
+    """
+    prep, _ = _render_args(spp, dict(kwargs))
+    job = _prepare(scene, *prep)
+    blocks = sorted(blocks, key=lambda b: b.start)
+    edge = 0
+    for b in blocks:
+        if b.start != edge:
+            raise ValueError(f"sample blocks must tile [0, {spp}) without gaps or overlaps; got [{b.start}, {b.stop})")
+        edge = b.stop
+    if edge != int(spp):
+        raise ValueError(f"sample blocks cover [0, {edge}) of [0, {spp})")
+    acc = _Accumulator(job.num, scene.device, cascade=job.cascade)
+    pix = torch.arange(job.num, device=scene.device)
+    for b in blocks:
+        for j in range(b.stop - b.start):
+            idx = torch.full((job.num,), b.start + j, dtype=torch.int64, device=scene.device)
+            acc._add(pix, idx, {k: v[j].to(scene.device) for k, v in b.channels.items()})
+    acc.passes = 1
+    return acc.output(job.cam)
 
 
 #: Outlier handling methods of ``render(outliers=...)``.

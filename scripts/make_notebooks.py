@@ -203,9 +203,9 @@ for a in ax: a.set_xticks([]); a.set_yticks([])""",
         "code",
         """from torchrt.adaptive import AdaptiveOptions
 
-scene = load_builtin("two_sphere_lights", resolution=RES)
+scene = load_builtin("glossy_envmap", resolution=RES)
 passes = []
-out = render(scene, spp=8, integrator="direct", hide_emitters=True,
+out = render(scene, spp=8, integrator="path", max_depth=4,
              adaptive=AdaptiveOptions(mode="budget", min_spp=2, passes=3), callback=passes.append)
 fig, ax = plt.subplots(1, 2, figsize=(8, 4))
 ax[0].imshow(out["color"][0].permute(1, 2, 0).clamp(0, 1) ** (1 / 2.2))
@@ -217,9 +217,10 @@ for a in ax: a.set_xticks([]); a.set_yticks([])""",
     (
         "code",
         """scene = load_builtin("mirror_sphere_small_light", resolution=RES)
-kw = dict(max_depth=6, hide_emitters=True, spp=16, seed=3)
+kw = dict(max_depth=6, hide_emitters="specular", spp=16, seed=3)  # the light and its mirror image hidden
 variants = {"plain": {}, "clamp indirect at 3": dict(clamp=3.0, clamp_indirect_only=True),
-            "Zirr re-weighting": dict(outliers="zirr"), "regularized": dict(regularize=0.5)}
+            "DeCoro rejection": dict(outliers="decoro"), "Zirr re-weighting": dict(outliers="zirr"),
+            "regularized": dict(regularize=0.5)}
 fig, ax = plt.subplots(1, len(variants), figsize=(4 * len(variants), 4))
 for a, (name, opts) in zip(ax, variants.items()):
     img = render(scene, **kw, **opts)["color"]

@@ -330,3 +330,93 @@ def reject_outliers(
     near = padded[:, :-2] + padded[:, 1:-1] + padded[:, 2:]
     density = near[pixel.long(), b] - 1.0  # the sample itself is not its own neighbour
     return (density >= min_neighbours - 0.5) | (lum <= min_value)
+
+
+class DensityFilm:
+    """Streaming density-based outlier rejection (DeCoro et al. 2010, as :func:`reject_outliers`).
+
+    A sample's density depends only on its pixel and its ``log2(1 + luminance)`` bin, so the
+    film keeps, per pixel and bin, the sample count and the sum of the bright samples (those above
+    ``min_value``, the only ones that can be rejected); samples at or below ``min_value`` go to one
+    sum that is always kept. :meth:`estimate` then equals averaging the samples that
+    :func:`reject_outliers` keeps over all samples, without storing any sample. Memory is
+    ``P x bins x 4`` float64 values (``bins`` = ``max_bins``; the top bin takes everything brighter).
+
+    Args:
+        width: image width.
+        height: image height.
+        radius: spatial neighbourhood radius in pixels.
+        bin_width: colour-space neighbourhood in ``log2(1 + luminance)`` units.
+        min_neighbours: neighbours a sample needs to be kept.
+        min_value: luminance at or below which a sample is always kept.
+        max_bins: luminance bins (values beyond ``2^(max_bins bin_width)`` share the last).
+        device: where the buffers live.
+
+    Example:
+        >>> film = DensityFilm(1, 1)
+        >>> film.add(torch.zeros(5, dtype=torch.long), torch.tensor([1.0, 1.1, 0.9, 1.05, 500.0])[:, None].expand(5, 3))
+        >>> round(float(film.estimate()[0, 0]), 4)  # the 500 is rejected: (1 + 1.1 + 0.9 + 1.05) / 5
+        0.81
+    """
+
+    def __init__(
+        self,
+        width: int,
+        height: int,
+        radius: int = 1,
+        bin_width: float = 0.5,
+        min_neighbours: int = 2,
+        min_value: float = 1.0,
+        max_bins: int = 48,
+        device: torch.device | str = "cpu",
+    ) -> None:
+        if width < 1 or height < 1:
+            raise ValueError(f"a film needs positive width and height, got {width}x{height}")
+        if radius < 0 or not bin_width > 0 or max_bins < 2:
+            raise ValueError(f"need radius >= 0, bin_width > 0, max_bins >= 2; got {radius}, {bin_width}, {max_bins}")
+        self.width, self.height = width, height
+        self.radius, self.bin_width, self.min_neighbours = int(radius), float(bin_width), int(min_neighbours)
+        self.min_value, self.bins = float(min_value), int(max_bins)
+        p = width * height
+        self.counts = torch.zeros(p, self.bins, dtype=torch.float64, device=device)
+        self.bright = torch.zeros(p, self.bins, 3, dtype=torch.float64, device=device)
+        self.dim = torch.zeros(p, 3, dtype=torch.float64, device=device)
+        self.samples = torch.zeros(p, dtype=torch.float64, device=device)
+
+    def add(self, pixel: torch.Tensor, values: torch.Tensor) -> None:
+        """Add samples ``values`` (N,3) of pixels ``pixel`` (N,).
+
+        Raises:
+            ValueError: mismatched shapes, pixels out of range or non-finite values (nothing is added then).
+        """
+        p = self.width * self.height
+        if values.ndim != 2 or values.shape[1] != 3 or pixel.shape != values.shape[:1]:
+            raise ValueError(f"need (N,) pixels and (N, 3) values, got {list(pixel.shape)} and {list(values.shape)}")
+        if pixel.numel() and (int(pixel.min()) < 0 or int(pixel.max()) >= p):
+            raise ValueError(f"pixel indices must lie in [0, {p})")
+        if not bool(torch.isfinite(values).all()):
+            raise ValueError("non-finite sample values")
+        v = values.to(device=self.counts.device, dtype=torch.float64)
+        pixel = pixel.to(self.counts.device).long()
+        lum = luminance(v).clamp(min=0.0)
+        b = torch.floor(torch.log2(1.0 + lum) / self.bin_width).long().clamp(max=self.bins - 1)
+        cell = pixel * self.bins + b
+        self.counts.view(-1).index_add_(0, cell, torch.ones_like(lum))
+        hi = lum > self.min_value
+        self.bright.view(-1, 3).index_add_(0, cell[hi], v[hi])
+        self.dim.index_add_(0, pixel[~hi], v[~hi])
+        self.samples.index_add_(0, pixel, torch.ones_like(lum))
+
+    def kept(self) -> torch.Tensor:
+        """(P, bins) bool: the (pixel, bin) cells whose bright samples are kept."""
+        img = self.counts.T.reshape(self.bins, 1, self.height, self.width)
+        k = 2 * self.radius + 1
+        spatial = F.avg_pool2d(img, k, stride=1, padding=self.radius, count_include_pad=True) * (k * k)
+        near = F.pad(spatial.reshape(self.bins, -1).T, (1, 1))
+        density = near[:, :-2] + near[:, 1:-1] + near[:, 2:] - 1.0
+        return density >= self.min_neighbours - 0.5
+
+    def estimate(self) -> torch.Tensor:
+        """(P,3) float64: the sum of the kept samples over each pixel's sample count (rejected ones count as 0)."""
+        kept = (self.bright * self.kept()[:, :, None]).sum(1)
+        return (self.dim + kept) / self.samples.clamp(min=1)[:, None]

@@ -82,6 +82,9 @@ def pooled_variance(
     sigma_normal: float = 0.1,
     sigma_depth: float = 0.05,
     sigma_albedo: float = 0.1,
+    color: torch.Tensor | None = None,
+    sigma_color: float = 0.25,
+    pool_background: bool = False,
 ) -> torch.Tensor:
     """(1,C,H,W) variance averaged over each pixel's similar neighbours (feature-weighted pooling).
 
@@ -94,6 +97,13 @@ def pooled_variance(
         sigma_normal: Gaussian width on ``1 - n.n'``.
         sigma_depth: Gaussian width on the relative depth difference ``|z - z'| / max(z, z')``.
         sigma_albedo: Gaussian width on the Euclidean albedo difference.
+        color: optional (1,3,H,W) pixel means: neighbours must also look alike (the colour term
+            of non-local means, Rousselle et al. 2012), a Gaussian of width ``sigma_color`` on
+            ``|l_p - l_q| / (l_p + l_q + 0.01)`` of the mean luminances ``l``.
+        sigma_color: see ``color``.
+        pool_background: pool background pixels (infinite depth) among themselves; off by default:
+            they have no features to compare, and their variance comes from the pixel footprint
+            over the environment, which changes from pixel to pixel.
 
     Returns:
         The pooled variance, same shape and dtype as ``variance``; never NaN.
@@ -110,7 +120,13 @@ def pooled_variance(
         [0.0, 1.6667, 1.6667, 2.5, 0.0]
     """
     _check_inputs(variance, normal, depth, albedo, radius)
-    for name, s in (("sigma_normal", sigma_normal), ("sigma_depth", sigma_depth), ("sigma_albedo", sigma_albedo)):
+    if color is not None:
+        _check_image("color", color, 3, *variance.shape[2:])
+        if not bool(torch.isfinite(color).all()):
+            raise ValueError("color has non-finite values (NaN or inf)")
+    sigmas = (("sigma_normal", sigma_normal), ("sigma_depth", sigma_depth), ("sigma_albedo", sigma_albedo),
+              ("sigma_color", sigma_color))  # fmt: skip
+    for name, s in sigmas:
         if not s > 0:
             raise ValueError(f"{name} must be > 0, got {s}")
     if radius == 0:
@@ -122,14 +138,21 @@ def pooled_variance(
     background = torch.isposinf(depth)
     z = torch.where(background, torch.zeros_like(depth), depth).to(dt)
     a = albedo.to(dt)
+    lum = None
+    if color is not None:
+        c = color.to(dt).clamp(min=0.0)
+        lum = 0.2126 * c[:, 0:1] + 0.7152 * c[:, 1:2] + 0.0722 * c[:, 2:3]
     valid = torch.ones(1, 1, h, w, dtype=dt, device=variance.device)
 
     def pad(x: torch.Tensor) -> torch.Tensor:
         return F.pad(x, (radius, radius, radius, radius))
 
     vp, np_, zp, ap, bp, okp = pad(variance), pad(n), pad(z), pad(a), pad(background.to(dt)), pad(valid)
+    lp = pad(lum) if lum is not None else None
     bg = background.to(dt)
+    both_bg = 1.0 if pool_background else 0.0
     inv_n, inv_z, inv_a = 0.5 / sigma_normal**2, 0.5 / sigma_depth**2, 0.5 / sigma_albedo**2
+    inv_c = 0.5 / sigma_color**2
     num = variance.clone()  # the centre, weight 1
     den = torch.ones_like(valid)
     for dy in range(2 * radius + 1):
@@ -141,9 +164,13 @@ def pooled_variance(
             d_n = 1.0 - (n * nq).sum(1, keepdim=True)
             d_z = (z - zq).abs() / torch.maximum(z.abs(), zq.abs()).clamp(min=torch.finfo(dt).tiny)
             d_a2 = ((a - aq) ** 2).sum(1, keepdim=True)
-            surface = torch.exp(-(d_n * d_n * inv_n + d_z * d_z * inv_z + d_a2 * inv_a))
-            # both background: 1; exactly one background: 0; both surfaces: the feature weight
-            wgt = torch.where(bg + bq > 0, bg * bq, surface) * okp[win]
+            arg = d_n * d_n * inv_n + d_z * d_z * inv_z + d_a2 * inv_a
+            if lum is not None:
+                d_c = (lum - lp[win]).abs() / (lum + lp[win] + 1e-2)
+                arg = arg + d_c * d_c * inv_c
+            surface = torch.exp(-arg.clamp(max=80.0))  # a clamped exponent: CPU exp is slow far below -88
+            # both background: pool_background; exactly one background: 0; both surfaces: the feature weight
+            wgt = torch.where(bg + bq > 0, bg * bq * both_bg, surface) * okp[win]
             num = num + wgt * vp[win]
             den = den + wgt
     return num / den

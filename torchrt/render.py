@@ -90,9 +90,11 @@ def render(
         clamp_mode: see ``clamp``.
         clamp_indirect_only: clamp only light that arrived after at least one bounce
             (``path`` and ``direct`` integrators).
-        outliers: ``None`` or ``"zirr"``: re-weight firefly samples by their brightness
-            cascades (Zirr et al. 2018, :class:`~torchrt.fireflies.CascadedFilm`; lesson L15).
-            The ``variance`` channel stays that of the plain samples.
+        outliers: ``None``; ``"zirr"``: re-weight firefly samples by their brightness
+            cascades (Zirr et al. 2018, :class:`~torchrt.fireflies.CascadedFilm`); ``"decoro"``:
+            drop samples that are alone in their image and luminance neighbourhood (DeCoro et al.
+            2010, :class:`~torchrt.fireflies.DensityFilm`); lesson L15. The ``variance`` channel
+            stays that of the plain samples.
         checkpoint: write the accumulation buffers to this EXR (exact float64, with a preview)
             every ``checkpoint_every`` seconds and when the render is interrupted (Ctrl-C);
             :class:`RenderInterrupted` then carries the partial image.
@@ -104,7 +106,8 @@ def render(
         **options: integrator options (:data:`INTEGRATOR_OPTIONS`). ``path`` and ``direct``:
             ``max_depth`` (default: the scene file's, else 8; -1 unbounded; ``direct`` is 2),
             ``rr_depth`` (5), ``strategy`` (``"mis"`` | ``"light"`` | ``"bsdf"``),
-            ``hide_emitters`` (False), ``light_sampler`` (``"uniform"`` | ``"power"`` | ``"bvh"``),
+            ``hide_emitters`` (False; True hides emitters seen directly, as Mitsuba's; ``"specular"``
+            also those seen through mirrors and glass), ``light_sampler`` (``"uniform"`` | ``"power"`` | ``"bvh"``),
             ``sphere_sampling`` (``"cone"`` | ``"area"``), ``regularize`` (0: off; else the GGX
             roughness given to delta lobes after a non-delta bounce, shrinking as
             ``regularize * spp^(-1/4)``; lesson L16). ``ao``: ``max_distance`` (default
@@ -129,7 +132,7 @@ def render(
     adaptive, cam, num, shade, key = job.adaptive, job.cam, job.num, job.shade, job.key
     if resume is not None and adaptive is not None and adaptive.mode == "budget":
         raise ValueError("resume is supported for uniform and quality-driven renders, not the budget mode")
-    acc = _Accumulator(num, scene.device, cascade=job.cascade)
+    acc = _Accumulator(num, scene.device, outliers=job.outliers, size=job.size)
     if resume is not None:
         if outliers is not None:
             raise ValueError("resume does not restore the outlier cascades; render without outliers to resume")
@@ -172,7 +175,8 @@ class _Job:
     num: int
     shade: Callable[[torch.Tensor, torch.Tensor], dict[str, torch.Tensor]]
     key: str
-    cascade: bool
+    outliers: str | None
+    size: tuple[int, int]
 
 
 def _prepare(
@@ -242,7 +246,7 @@ def _prepare(
     spp_key = spp if sampler in ("stratified", "zsobol") else "any"
     key = _render_key(scene, cam, spp_key, integrator, sampler, seed, frame, adaptive, clamp, clamp_mode,
                       clamp_indirect_only, outliers, options)  # fmt: skip
-    return _Job(adaptive, cam, num, shade, key, outliers == "zirr")
+    return _Job(adaptive, cam, num, shade, key, outliers, (cam.width, cam.height))
 
 
 @dataclass(frozen=True)
@@ -326,7 +330,7 @@ def merge_samples(scene: Scene, blocks: list[SampleBlock], spp: int = 1, **kwarg
         edge = b.stop
     if edge != int(spp):
         raise ValueError(f"sample blocks cover [0, {edge}) of [0, {spp})")
-    acc = _Accumulator(job.num, scene.device, cascade=job.cascade)
+    acc = _Accumulator(job.num, scene.device, outliers=job.outliers, size=job.size)
     pix = torch.arange(job.num, device=scene.device)
     for b in blocks:
         for j in range(b.stop - b.start):
@@ -337,7 +341,7 @@ def merge_samples(scene: Scene, blocks: list[SampleBlock], spp: int = 1, **kwarg
 
 
 #: Outlier handling methods of ``render(outliers=...)``.
-OUTLIER_METHODS = (None, "zirr")
+OUTLIER_METHODS = (None, "zirr", "decoro")
 
 
 class RenderInterrupted(KeyboardInterrupt):
@@ -409,7 +413,9 @@ class PassInfo:
 class _Accumulator:
     """The film (float64 Welford statistics of colour) plus the G-buffer sums of a render."""
 
-    def __init__(self, num: int, device: torch.device, cascade: bool = False) -> None:
+    def __init__(
+        self, num: int, device: torch.device, outliers: str | None = None, size: tuple[int, int] = (0, 0)
+    ) -> None:
         self.film = Film(num, 1, 3, device)
         self.num = num
         self.device = device
@@ -417,10 +423,14 @@ class _Accumulator:
         self.first: dict[str, torch.Tensor] = {}
         self.passes = 0
         self.cascade = None
-        if cascade:
+        if outliers == "zirr":
             from torchrt.fireflies import CascadedFilm
 
-            self.cascade = CascadedFilm(num, 1, device=device)
+            self.cascade = CascadedFilm(*size, device=device)  # its 3x3 neighbourhoods are in the image plane
+        elif outliers == "decoro":
+            from torchrt.fireflies import DensityFilm
+
+            self.cascade = DensityFilm(*size, device=device)  # its neighbourhoods are in the image plane
 
     def restore(self, path: str | Path, key: str, cam: Any) -> None:
         """Load a checkpoint of the same render (its film was saved as ``num x 1``)."""
@@ -498,7 +508,8 @@ class _Accumulator:
             img = {k: lanes_to_image((self.sums[k] / count).float(), h, w) for k in needed}
             img["normal"] = torch.nn.functional.normalize(img["normal"], dim=1)
             depth = lanes_to_image(self.first["depth"].float(), h, w)
-            pooled = pooled_variance(lanes_to_image(var.float(), h, w), img["normal"], depth, img["albedo"])
+            mean = lanes_to_image(self.film.mean().float(), h, w)
+            pooled = pooled_variance(lanes_to_image(var.float(), h, w), img["normal"], depth, img["albedo"], color=mean)
             var = pooled[0].permute(1, 2, 0).reshape(-1, var.shape[1]).double()
         return tonemapped_error(self.film.mean(), var)
 
@@ -591,11 +602,15 @@ def _path_setup(
     else:
         max_depth = int(options.get("max_depth", defaults.get("max_depth", 8)))  # type: ignore[arg-type]
         rr_depth = int(options.get("rr_depth", 5))  # type: ignore[arg-type]
+    hide = options.get("hide_emitters", False)
+    if hide not in (False, True, "specular"):
+        raise ValueError(f"hide_emitters must be False, True or 'specular', got {hide!r}")
     popts = PathOptions(
         max_depth=max_depth,
         rr_depth=rr_depth,
         strategy=str(options.get("strategy", "mis")),
-        hide_emitters=bool(options.get("hide_emitters", False)),
+        hide_emitters=bool(hide),
+        hide_specular_emitters=hide == "specular",
         regularize=regularize * spp**-0.25,
         track_indirect=track_indirect,
     )

@@ -449,30 +449,40 @@ def lesson_l10(quick: bool = False, cache_dir: Path | None = None) -> LessonResu
 
     t0 = time.perf_counter()
     res, ref_spp, seeds = _light_setup(quick)
-    scene = "two_sphere_lights"
-    ref = reference(scene, res, ref_spp, cache_dir, integrator="direct", light_sampler="power", **_LIGHT)
+    res = (res[0], res[0])
+    scene, kw = "glossy_envmap", {"integrator": "path", "max_depth": 4}
+    ref = reference(scene, res, ref_spp, cache_dir, **kw)
     spp = 16
-    uni = sum(_rel_mse(_render_full(scene, res, spp, 1000 + s, integrator="direct", **_LIGHT)["color"], ref)
-              for s in range(seeds)) / seeds  # fmt: skip
-    budget = AdaptiveOptions(mode="budget", min_spp=4, passes=3, pooled=True)
-    ada = sum(_rel_mse(_render_full(scene, res, spp, 1000 + s, integrator="direct", adaptive=budget, **_LIGHT)["color"],
-                       ref) for s in range(seeds)) / seeds  # fmt: skip
-    quality = AdaptiveOptions(mode="quality", target=2e-3, min_spp=4, max_spp=256, step=4, pooled=True)
-    q = _render_full(scene, res, spp, 1100, integrator="direct", adaptive=quality, **_LIGHT)
+
+    def error(s: int, adaptive: AdaptiveOptions | None) -> float:
+        return _rel_mse(_render_full(scene, res, spp, 1000 + s, adaptive=adaptive, **kw)["color"], ref)
+
+    uni = sum(error(s, None) for s in range(seeds)) / seeds
+    ada = sum(error(s, AdaptiveOptions(mode="budget", min_spp=4, passes=3)) for s in range(seeds)) / seeds
+    pool = sum(error(s, AdaptiveOptions(mode="budget", min_spp=4, passes=3, pooled=True)) for s in range(seeds)) / seeds
+    # At 4 samples a pixel that has not found the glossy highlight looks converged: start at 8 and
+    # decide on the pooled variance (lesson L11), or quality mode stops too early where it matters.
+    quality = AdaptiveOptions(mode="quality", target=1e-3, min_spp=8, max_spp=256, step=4, pooled=True)
+    q = _render_full(scene, res, spp, 1100, adaptive=quality, **kw)
     q_err, q_spp = _rel_mse(q["color"], ref), float(q["spp"].mean())
     equal_uniform = spp * uni / max(q_err, 1e-30)  # uniform spp with the same relMSE (error ~ 1/spp)
-    ratio = uni / ada
-    fig = (f"tone-mapped relMSE at 16 spp: uniform {uni:.5f}, adaptive {ada:.5f} ({ratio:.2f}x); quality-driven: "
-           f"{q_spp:.1f} spp on average for {q_err:.5f}, uniform needs about {equal_uniform:.0f} spp "
-           f"({1 - q_spp / equal_uniform:.0%} saved)")  # fmt: skip
-    return LessonResult("L10", f"{scene}, direct", "more samples where error is high", fig,
+    ratio, ratio_pool = uni / ada, uni / pool
+    fig = (f"tone-mapped relMSE at 16 spp: uniform {uni:.5f}, budget-adaptive {ada:.5f} ({ratio:.2f}x; on pooled "
+           f"variance {ratio_pool:.2f}x); quality-driven: {q_spp:.1f} spp on average for {q_err:.5f}, uniform needs "
+           f"about {equal_uniform:.0f} spp ({1 - q_spp / equal_uniform:.0%} saved)")  # fmt: skip
+    return LessonResult("L10", f"{scene}, path, max depth 4", "more samples where error is high", fig,
                         ratio > 1.0 and q_spp < equal_uniform,
-                        {"error_ratio": ratio, "quality_spp": q_spp, "uniform_spp_equal": equal_uniform},
-                        time.perf_counter() - t0, res[0] * res[1] * 3 * (2 * seeds * spp + int(q_spp)))  # fmt: skip
+                        {"error_ratio": ratio, "error_ratio_pooled": ratio_pool, "quality_spp": q_spp,
+                         "uniform_spp_equal": equal_uniform},
+                        time.perf_counter() - t0, res[0] * res[1] * 5 * (3 * seeds * spp + int(q_spp)))  # fmt: skip
 
 
 def lesson_l11(quick: bool = False, cache_dir: Path | None = None) -> LessonResult:
-    """L11: pooled (feature-weighted neighbourhood) vs per-pixel variance, as predictors of the true error."""
+    """L11: pooled (feature-weighted neighbourhood) vs per-pixel variance, as predictors of the expected error.
+
+    The expected squared error of a pixel is estimated, for each render, from the other renders
+    (leave one out), so that neither estimate is scored against its own noise.
+    """
     from torchrt.pooled import correlation, pooled_variance
 
     t0 = time.perf_counter()
@@ -480,24 +490,37 @@ def lesson_l11(quick: bool = False, cache_dir: Path | None = None) -> LessonResu
     res = (res[0], res[0])
     scene = "glossy_envmap"
     ref = reference(scene, res, ref_spp, cache_dir, integrator="path", max_depth=4)
-    rho_px, rho_pool = 0.0, 0.0
-    for s in range(seeds):
+    renders = 4 * seeds
+    est_px, est_pool, err = [], [], []
+    for s in range(renders):
         out = _render_full(scene, res, 4, 1200 + s, integrator="path", max_depth=4)
-        err = (out["color"] - ref).pow(2).mean(1)
-        pooled = pooled_variance(out["variance"], out["normal"], out["depth"], out["albedo"])
-        rho_px += correlation(out["variance"].mean(1), err, method="spearman") / seeds
-        rho_pool += correlation(pooled.mean(1), err, method="spearman") / seeds
-    fig = f"rank correlation with the true squared error: per-pixel {rho_px:.2f}, pooled {rho_pool:.2f}"
+        err.append((out["color"] - ref).pow(2).mean(1))
+        est_px.append(out["variance"].mean(1))
+        pooled = pooled_variance(out["variance"], out["normal"], out["depth"], out["albedo"], color=out["color"])
+        est_pool.append(pooled.mean(1))
+    total = torch.stack(err).sum(0)
+    rho_px, rho_pool = 0.0, 0.0
+    for k in range(renders):
+        expected = (total - err[k]) / (renders - 1)
+        rho_px += correlation(est_px[k], expected, method="spearman") / renders
+        rho_pool += correlation(est_pool[k], expected, method="spearman") / renders
+    fig = (f"rank correlation with the expected squared error ({renders - 1} other renders): per-pixel "
+           f"{rho_px:.2f}, pooled {rho_pool:.2f}")  # fmt: skip
     return LessonResult("L11", f"{scene}, 4 spp", "qualitative: pooling gives a better variance estimate", fig,
                         rho_pool > rho_px, {"correlation_pixel": rho_px, "correlation_pooled": rho_pool},
-                        time.perf_counter() - t0, res[0] * res[1] * 8 * seeds)  # fmt: skip
+                        time.perf_counter() - t0, res[0] * res[1] * 5 * renders * 4)  # fmt: skip
+
+
+#: Firefly lessons hide the light and its mirror images (seen through delta bounces from the camera),
+#: whose edge pixels are noisy from pixel jitter alone: what is left are caustics and lit surfaces.
+_FIREFLY = {"hide_emitters": "specular"}
 
 
 def _firefly_setup(quick: bool, cache_dir: Path | None) -> tuple[str, tuple[int, int], torch.Tensor, int]:
     res, ref_spp, seeds = _light_setup(quick)
     res = (48, 48) if quick else (res[0], res[0])  # fireflies are rare: enough pixels to see them
     scene = "mirror_sphere_small_light"  # a small bright light: its caustic through the mirror makes fireflies
-    ref = reference(scene, res, ref_spp * 4, cache_dir, integrator="path", max_depth=6, **_LIGHT)
+    ref = reference(scene, res, ref_spp * 4, cache_dir, integrator="path", max_depth=6, **_FIREFLY)
     return scene, res, ref, seeds
 
 
@@ -505,11 +528,11 @@ def lesson_l14(quick: bool = False, cache_dir: Path | None = None) -> LessonResu
     """L14: fireflies on the mirror-sphere scene at 16 and 64 spp; clamping each sample at 3."""
     t0 = time.perf_counter()
     scene, res, ref, seeds = _firefly_setup(quick, cache_dir)
-    kw = {"integrator": "path", "max_depth": 6, **_LIGHT}
+    kw = {"integrator": "path", "max_depth": 6, **_FIREFLY}
     fire, var, var_c, energy = {}, 0.0, 0.0, 0.0
     for spp in (16, 64):
         img = _render_full(scene, res, spp, 1400, **kw)["color"]
-        fire[spp] = int((img.mean(1) > 3 * ref.mean(1) + 0.5).sum())
+        fire[spp] = int((img.mean(1) - ref.mean(1) > 1.0).sum())  # a speck brighter than the answer by 1
     for s in range(seeds):
         plain = _render_full(scene, res, 16, 1500 + s, **kw)["color"]
         clamped = _render_full(scene, res, 16, 1500 + s, clamp=3.0, clamp_indirect_only=True, **kw)["color"]
@@ -517,7 +540,7 @@ def lesson_l14(quick: bool = False, cache_dir: Path | None = None) -> LessonResu
         var_c += _mse(clamped, ref) / seeds
         energy += float(clamped.mean() / ref.mean()) / seeds
     ratio = var / var_c
-    fig = (f"firefly pixels (> 3x the reference) {fire[16]} at 16 spp, {fire[64]} at 64 spp; clamping at 3: "
+    fig = (f"firefly pixels (> reference + 1) {fire[16]} at 16 spp, {fire[64]} at 64 spp; clamping at 3: "
            f"variance {var:.4f} -> {var_c:.4f} ({ratio:.1f}x), {1 - energy:.0%} darker")  # fmt: skip
     seed = "clamping c = min(c, 3): 19.9x less variance, ~10% darker"
     return LessonResult("L14", f"{scene}, 16 spp, indirect light clamped", seed, fig,
@@ -527,29 +550,34 @@ def lesson_l14(quick: bool = False, cache_dir: Path | None = None) -> LessonResu
 
 
 def lesson_l15(quick: bool = False, cache_dir: Path | None = None) -> LessonResult:
-    """L15: re-weighting firefly samples by brightness cascades (Zirr et al. 2018) vs the plain mean, 16 spp."""
+    """L15: outlier handling beyond clamping, 16 spp: DeCoro et al. 2010 rejection and Zirr et al. 2018 re-weighting."""
     t0 = time.perf_counter()
     scene, res, ref, seeds = _firefly_setup(quick, cache_dir)
-    kw = {"integrator": "path", "max_depth": 6, **_LIGHT}
-    var, var_z, energy = 0.0, 0.0, 0.0
+    kw = {"integrator": "path", "max_depth": 6, **_FIREFLY}
+    methods = ("decoro", "zirr")
+    var, err, energy = 0.0, dict.fromkeys(methods, 0.0), dict.fromkeys(methods, 0.0)
     for s in range(seeds):
         plain = _render_full(scene, res, 16, 1500 + s, **kw)["color"]
-        zirr = _render_full(scene, res, 16, 1500 + s, outliers="zirr", **kw)["color"]
         var += _mse(plain, ref) / seeds
-        var_z += _mse(zirr, ref) / seeds
-        energy += float(zirr.mean() / ref.mean()) / seeds
-    ratio = var / var_z
-    fig = f"variance {var:.4f} -> {var_z:.4f} ({ratio:.1f}x), energy kept {energy:.0%}"
+        for m in methods:
+            img = _render_full(scene, res, 16, 1500 + s, outliers=m, **kw)["color"]
+            err[m] += _mse(img, ref) / seeds
+            energy[m] += float(img.mean() / ref.mean()) / seeds
+    ratio = {m: var / max(err[m], 1e-30) for m in methods}
+    fig = "; ".join(f"{m}: variance {var:.4f} -> {err[m]:.4f} ({ratio[m]:.1f}x), energy kept {energy[m]:.0%}"
+                    for m in methods)  # fmt: skip
+    best = max(methods, key=lambda m: ratio[m])
+    numbers = {f"{k}_{m}": v for m in methods for k, v in (("variance_ratio", ratio[m]), ("energy_kept", energy[m]))}
     return LessonResult("L15", f"{scene}, 16 spp", "fewer fireflies without a global darkening", fig,
-                        ratio > 1.2, {"variance_ratio": ratio, "energy_kept": energy},
-                        time.perf_counter() - t0, res[0] * res[1] * 12 * 32 * seeds)  # fmt: skip
+                        ratio[best] > 1.2 and energy[best] > 0.9, {"variance_plain": var, **numbers},
+                        time.perf_counter() - t0, res[0] * res[1] * 12 * 48 * seeds)  # fmt: skip
 
 
 def lesson_l16(quick: bool = False, cache_dir: Path | None = None) -> LessonResult:
     """L16: path regularization (Kaplanyan and Dachsbacher 2013) on the mirror-sphere scene, 16 spp."""
     t0 = time.perf_counter()
     scene, res, ref, seeds = _firefly_setup(quick, cache_dir)
-    kw = {"integrator": "path", "max_depth": 6, **_LIGHT}
+    kw = {"integrator": "path", "max_depth": 6, **_FIREFLY}
     var, var_r, energy = 0.0, 0.0, 0.0
     for s in range(seeds):
         plain = _render_full(scene, res, 16, 1600 + s, **kw)["color"]

@@ -198,3 +198,26 @@ def test_isolated_fireflies_are_rejected_and_common_ones_kept(gen: torch.Generat
     assert bool(keep.all())
     with pytest.raises(ValueError, match=r"pixel indices must lie in \[0, 4\)"):
         reject_outliers(torch.tensor([4]), torch.ones(1, 3), 2, 2)
+
+
+def test_density_film_equals_rejecting_samples_then_averaging() -> None:
+    """The streaming DensityFilm gives the mean of the samples reject_outliers keeps, added in any split."""
+    from torchrt.fireflies import DensityFilm
+
+    g = torch.Generator().manual_seed(0)
+    w, h = 7, 5
+    pix = torch.randint(0, w * h, (3000,), generator=g)
+    v = torch.rand(3000, 3, generator=g, dtype=torch.float64) * 2
+    v[torch.rand(3000, generator=g) < 0.02] *= 300
+    keep = reject_outliers(pix, v, w, h)
+    assert 0 < int((~keep).sum()) < 60
+    count = torch.bincount(pix, minlength=w * h).clamp(min=1)[:, None]
+    expected = torch.zeros(w * h, 3, dtype=torch.float64).index_add_(0, pix[keep], v[keep]) / count
+    film = DensityFilm(w, h)
+    film.add(pix[:1000], v[:1000])
+    film.add(pix[1000:], v[1000:])
+    assert torch.allclose(film.estimate(), expected, rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match="non-finite"):
+        film.add(pix[:1], torch.full((1, 3), float("nan")))
+    with pytest.raises(ValueError, match="pixel indices"):
+        film.add(torch.tensor([w * h]), torch.ones(1, 3))

@@ -86,17 +86,19 @@ def test_spike_does_not_cross_an_albedo_edge() -> None:
 
 
 def test_background_pools_only_with_background() -> None:
-    """Infinite depth: no NaN, background shares with background, surfaces never see it."""
+    """Infinite depth: no NaN; by default background keeps its own variance; on request it pools with background."""
     normal, depth, albedo = _flat()
     depth[..., 8:] = math.inf
     normal[..., 8:] = 0.0  # what a G-buffer stores for misses
     albedo[..., 8:] = 0.0
-    out = pooled_variance(_spike(6, 9) + 0.5 * _spike(6, 6), normal, depth, albedo)[0, 0]
+    own = pooled_variance(_spike(6, 9) + 0.5 * _spike(6, 6), normal, depth, albedo)[0, 0]
+    assert float(own[6, 9]) == 1.0 and float(own[6, 10]) == 0.0 and float(own[6, 7]) == pytest.approx(0.5 / 15)
+    out = pooled_variance(_spike(6, 9) + 0.5 * _spike(6, 6), normal, depth, albedo, pool_background=True)[0, 0]
     assert bool(torch.isfinite(out).all())
     assert float(out[6, 10]) == pytest.approx(1 / 25) and float(out[6, 8]) == pytest.approx(1 / 15)
     assert float(out[6, 7]) == pytest.approx(0.5 / 15)  # the surface sees only the surface spike
-    only_bg = pooled_variance(_spike(6, 9), normal, depth, albedo)[0, 0]
-    only_surface = pooled_variance(_spike(6, 6), normal, depth, albedo)[0, 0]
+    only_bg = pooled_variance(_spike(6, 9), normal, depth, albedo, pool_background=True)[0, 0]
+    only_surface = pooled_variance(_spike(6, 6), normal, depth, albedo, pool_background=True)[0, 0]
     assert float(only_bg[:, :8].abs().max()) == 0 and float(only_surface[:, 8:].abs().max()) == 0
 
 
@@ -161,3 +163,15 @@ def test_correlation_errors() -> None:
         correlation(torch.tensor([1.0, math.nan, 2.0]), torch.arange(3.0))
     with pytest.raises(ValueError, match="unknown correlation 'kendall'"):
         correlation(x, x, "kendall")
+
+
+def test_colour_term_keeps_a_bright_pixel_from_pooling_with_dark_ones() -> None:
+    normal, depth, albedo = _flat()
+    color = torch.full((1, 3, *depth.shape[2:]), 0.2)
+    color[..., 6, 7] = 5.0  # the pixel that found the bright path
+    plain = pooled_variance(_spike(6, 7), normal, depth, albedo)[0, 0]
+    alike = pooled_variance(_spike(6, 7), normal, depth, albedo, color=color)[0, 0]
+    assert float(alike[6, 7]) > 0.9 > float(plain[6, 7])
+    assert float(alike[6, 8]) < 1e-3 < float(plain[6, 8])
+    with pytest.raises(ValueError, match="color"):
+        pooled_variance(_spike(6, 7), normal, depth, albedo, color=color[:, :2])

@@ -90,8 +90,9 @@ def test_regularization_changes_paths_through_a_mirror() -> None:
     assert not torch.equal(a, b) and torch.isfinite(b).all()
 
 
-def test_zirr_outliers_run_and_keep_images_finite() -> None:
-    out = render(_room(mirror=True), spp=16, seed=7, outliers="zirr")
+@pytest.mark.parametrize("method", ["zirr", "decoro"])
+def test_outlier_methods_run_and_keep_images_finite(method: str) -> None:
+    out = render(_room(mirror=True), spp=16, seed=7, outliers=method)
     assert torch.isfinite(out["color"]).all() and float(out["color"].mean()) > 0
 
 

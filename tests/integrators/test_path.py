@@ -143,6 +143,26 @@ def test_mirror_reflects_emitter_without_mis() -> None:
     assert math.isfinite(float(out["color"].sum()))
 
 
+def test_hide_specular_emitters_hides_the_lights_mirror_image_only() -> None:
+    """hide_emitters=True hides what the camera sees directly; "specular" also the mirror image of the light."""
+    scene = Scene()
+    mirror = parse_material({"type": "conductor", "material": "none"}, "m")
+    quad = torch.tensor([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
+    scene.add_mesh(quad, torch.tensor([[0, 1, 2], [0, 2, 3]]), material=mirror)
+    scene.add_sphere([0.0, 0.0, 5.0], 1.0, emitter=parse_emitter({"type": "area", "radiance": 3.0}, "e", ("area",)))
+    scene.camera = PerspectiveCamera.from_look_at([0, 0, 2], [0, 0, 0], [0, 1, 0], 10.0, 4, 4)
+    shown = render(scene, spp=2, max_depth=3, hide_emitters=True)
+    hidden = render(scene, spp=2, max_depth=3, hide_emitters="specular")
+    torch.testing.assert_close(shown["color"], torch.full_like(shown["color"], 3.0))
+    assert float(hidden["color"].abs().max()) == 0.0
+    assert torch.equal(shown["normal"], hidden["normal"]) and torch.equal(shown["albedo"], hidden["albedo"])
+    diffuse = _area_light_room()  # no delta surfaces: "specular" changes nothing
+    a = render(diffuse, spp=2, seed=3, hide_emitters=True)["color"]
+    assert torch.equal(a, render(diffuse, spp=2, seed=3, hide_emitters="specular")["color"])
+    with pytest.raises(ValueError, match="hide_emitters"):
+        render(scene, spp=1, hide_emitters="mirrors")
+
+
 def _sphere_under_environment(albedo: float, emitter: dict) -> Scene:
     """A convex diffuse sphere under an environment: every point sees only sky, so ``L = albedo * L_env``."""
     from torchrt.scene.specs import EmitterSpec

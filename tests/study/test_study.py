@@ -19,9 +19,9 @@ def quick_results(tmp_path_factory):
         return run_study(quick=True, cache_dir=cache), cache
 
 
-#: Lessons whose effect the quick study does not reproduce yet (issue 6 is open): their rows are
-#: printed with "NO" and their numbers recorded, but their direction is not asserted here.
-NOT_YET_REPRODUCED = {"L10", "L11", "L14", "L15"}
+#: Lessons whose effect the quick study does not reproduce (none now); their rows would be printed
+#: with "NO" and their numbers recorded, but their direction not asserted.
+NOT_YET_REPRODUCED: set[str] = set()
 
 
 def test_every_lesson_direction_agrees(quick_results):
@@ -39,6 +39,13 @@ def test_every_lesson_direction_agrees(quick_results):
     assert by["L4"].numbers["variance_ratio"] > 1.0 and by["L4"].numbers["many_lights_256_ratio"] > 2.0
     assert by["L12"].numbers["relative_variance_ratio"] > 1.5  # the light in the corner is harder
     assert by["L18"].numbers["variance_ratio"] > 3.0
+    assert by["L10"].numbers["error_ratio"] > 1.1  # budget-driven beats uniform at equal samples
+    assert by["L10"].numbers["quality_spp"] < by["L10"].numbers["uniform_spp_equal"]
+    assert by["L11"].numbers["correlation_pooled"] > by["L11"].numbers["correlation_pixel"]
+    assert by["L14"].numbers["variance_ratio"] > 3.0 and 0.8 < by["L14"].numbers["energy_kept"] < 1.0
+    assert by["L14"].numbers["fireflies_64"] > by["L14"].numbers["fireflies_16"] > 0  # more spp, more at first
+    assert max(by["L15"].numbers[f"variance_ratio_{m}"] for m in ("decoro", "zirr")) > 2.0
+    assert by["L16"].numbers["variance_ratio"] > 3.0
     assert by["L13"].numbers["six"] == pytest.approx(17.5) and by["L13"].numbers["twelve"] == pytest.approx(9.25)
 
 

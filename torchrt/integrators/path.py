@@ -51,6 +51,9 @@ class PathOptions:
         rr_depth: depth from which Russian roulette may end paths.
         strategy: one of :data:`STRATEGIES`.
         hide_emitters: camera rays that hit an emitter or escape see black (its G-buffer kept).
+        hide_specular_emitters: also hide emitters (and the environment) seen through chains of
+            delta bounces from the camera (their mirror images), which leaves caustics and lit
+            surfaces as they are.
         regularize: 0, or the GGX roughness that delta lobes get after a non-delta bounce
             (path regularization, Kaplanyan and Dachsbacher 2013; the material table must hold
             the regularized copies, :meth:`~torchrt.materials.table.MaterialTable.with_regularized`).
@@ -62,6 +65,7 @@ class PathOptions:
     rr_depth: int = 5
     strategy: str = "mis"
     hide_emitters: bool = False
+    hide_specular_emitters: bool = False
     regularize: float = 0.0
     track_indirect: bool = False
 
@@ -164,6 +168,8 @@ def shade_path(
             gbuf = _gbuffer(si, d, origin, forward, materials, le)
             if options.hide_emitters:
                 contrib = torch.zeros_like(contrib)
+        elif options.hide_specular_emitters:
+            contrib = torch.where(rough_seen[:, None], contrib, torch.zeros_like(contrib))
         radiance.index_add_(0, lane, contrib)
         if depth >= 2:
             indirect.index_add_(0, lane, contrib)

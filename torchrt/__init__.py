@@ -8,6 +8,10 @@ from torchrt.integrators.output import RenderOutput
 from torchrt.records import Hits, Rays
 from torchrt.render import render  # the function shadows the module name, as DESIGN.md's contract has it
 from torchrt.scene import Scene, SceneError, SurfaceInteraction, load_scene
+from torchrt.sequence import FrameSequence, render_sequence
 
-__all__ = ["Hits", "Rays", "RenderOutput", "Scene", "SceneError", "SurfaceInteraction", "load_scene", "render"]
+__all__ = [
+    "FrameSequence", "Hits", "Rays", "RenderOutput", "Scene", "SceneError", "SurfaceInteraction", "load_scene",
+    "render", "render_sequence",
+]  # fmt: skip
 __version__ = "0.1.0"

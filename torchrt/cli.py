@@ -72,12 +72,58 @@ def _load(scene_arg: str, resolution: tuple[int, int] | None, overrides: dict[st
     )
 
 
+def _parse_frames(text: str, count: int, where: str) -> range:
+    """``a:b`` (b exclusive), ``a:`` (to the end) or ``n`` (one frame) within ``[0, count)``."""
+    try:
+        if ":" in text:
+            a, b = text.split(":", 1)
+            frames = range(int(a or 0), int(b) if b else count)
+        else:
+            frames = range(int(text), int(text) + 1)
+    except ValueError:
+        raise ValueError(f"--frames {text!r}: expected A:B, A: or N (integers)") from None
+    if not frames or frames.start < 0 or frames.stop > count:
+        raise ValueError(f"--frames {text!r}: {where} has frames [0, {count}); got [{frames.start}, {frames.stop})")
+    return frames
+
+
+def _render_frames(args: argparse.Namespace, scene: Any, spp: int, integrator: str, seed: int, options: dict) -> int:
+    """``torchrt render SCENE --frames a:b -o DIR``: one EXR per frame, on this process or on Ray."""
+    from torchrt.execution import get_backend
+    from torchrt.sequence import render_sequence
+
+    if Path(args.scene).suffix.lower() not in SCENE_SUFFIXES:
+        raise ValueError(f"--frames needs a scene file ({' '.join(SCENE_SUFFIXES)}), got {args.scene!r}")
+    frames = _parse_frames(args.frames, int(getattr(scene, "frames", 1)), args.scene)
+    out_dir = args.output
+    if out_dir is None or out_dir.suffix:
+        raise ValueError("--frames writes frame_0000.exr ... into a folder: give -o DIR (without a suffix)")
+    if args.adaptive or args.checkpoint or args.resume:
+        raise ValueError("--frames renders uniform frames: --adaptive, --checkpoint and --resume are not available")
+    resolution = _parse_resolution(args.resolution)
+    overrides = {**_parse_set(args.set), **({"resolution": list(resolution)} if resolution else {})}
+    t0 = time.perf_counter()
+    if args.backend == "local" and args.ray_address:
+        raise ValueError("--ray-address needs --backend ray")
+    backend = get_backend(args.backend, address=args.ray_address) if args.backend == "ray" else "local"
+    try:
+        render_sequence(args.scene, frames, spp, out_dir=out_dir, backend=backend, overrides=overrides,
+                        integrator=integrator, sampler=args.sampler, seed=seed, clamp=args.clamp,
+                        **options)  # fmt: skip
+    finally:
+        if not isinstance(backend, str):
+            backend.close()
+    elapsed = time.perf_counter() - t0
+    print(f"{len(frames)} frames, {spp} spp, {integrator}, {args.backend}: {elapsed:.2f} s -> {out_dir}/frame_*.exr")
+    return 0
+
+
 def _render(args: argparse.Namespace) -> int:
 
     from torchrt.render import INTEGRATORS, render
 
     out_path: Path | None = args.output
-    if out_path and out_path.suffix.lower() not in (".png", ".exr"):
+    if out_path and args.frames is None and out_path.suffix.lower() not in (".png", ".exr"):
         raise ValueError(f"{out_path}: output must be .exr or .png")
     scene = _load(args.scene, _parse_resolution(args.resolution), _parse_set(args.set), args.device, args.frame)
     opts = getattr(scene, "render_options", {}) or {}
@@ -100,6 +146,8 @@ def _render(args: argparse.Namespace) -> int:
         if integrator == "path":
             chosen["max_depth"] = args.max_depth
         options = {k: v for k, v in chosen.items() if v is not None}
+    if args.frames is not None:
+        return _render_frames(args, scene, spp, integrator, seed, options)
     from torchrt.adaptive import AdaptiveOptions
     from torchrt.render import RenderInterrupted
 
@@ -235,6 +283,9 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--frame", type=int, default=0, help="animation frame (scene files with an animation table)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scene value")
     r.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
+    r.add_argument("--frames", help="render animation frames A:B (B exclusive) into the folder -o DIR")
+    r.add_argument("--backend", default="local", choices=("local", "ray"), help="where --frames run (default local)")
+    r.add_argument("--ray-address", help="a running Ray cluster (default: RAY_ADDRESS, else a local one)")
     r.set_defaults(func=_render)
     i = sub.add_parser("info", help="print what a scene holds: shapes, materials, lights, BVH")
     i.add_argument("scene")

@@ -163,7 +163,18 @@ def render(
         if bar is not None:
             bar.close()
     saver.save()
-    return acc.output(cam)
+    return _with_motion(acc.output(cam), scene, cam)
+
+
+def _with_motion(out: RenderOutput, scene: Scene, cam: Any) -> RenderOutput:
+    """Add the ``motion`` channel (camera and object motion to the previous frame) where positions exist."""
+    if "position" not in out or "mesh_id" not in out or not hasattr(cam, "prev_world_from_camera"):
+        return out
+    from torchrt.camera.motion import motion_vectors
+
+    prev = getattr(scene, "prev_from_current", None) or None
+    motion = motion_vectors(cam, out["position"], out["mesh_id"], prev)
+    return RenderOutput({**dict(out.items()), "motion": motion.to(out["position"].device)})
 
 
 @dataclass(frozen=True)
@@ -337,7 +348,7 @@ def merge_samples(scene: Scene, blocks: list[SampleBlock], spp: int = 1, **kwarg
             idx = torch.full((job.num,), b.start + j, dtype=torch.int64, device=scene.device)
             acc._add(pix, idx, {k: v[j].to(scene.device) for k, v in b.channels.items()})
     acc.passes = 1
-    return acc.output(job.cam)
+    return _with_motion(acc.output(job.cam), scene, job.cam)
 
 
 #: Outlier handling methods of ``render(outliers=...)``.

@@ -1,0 +1,147 @@
+"""Per-frame cost of the denoisers at 256x256 and 1280x720: a-trous (eager, compiled), SVGF, OIDN, in one process.
+
+Run: ``python benchmarks/bench_denoise.py [--sizes 256x256 1280x720] [--threads N] [--repeats 3] [--no-compile]``.
+Prints a markdown table. Times are the best of ``--repeats`` runs after a warm-up call (the first call of a compiled
+function, reported separately, includes ``torch.compile``). "a-trous filter" is the 5 passes alone on given guides
+and variance; "svgf" is a whole frame of the pipeline (demodulation, reprojection, accumulation, variance with its
+spatial fallback where the history is short, 5 passes) on a panning sequence in steady state; "oidn" is
+``pyoidn.denoise`` (colour + albedo + normal, HDR) and uses OIDN's own thread pool, not torch's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import torch
+
+from denoise import SVGFParams, atrous, demodulate_frame, make_guides, make_method, spatial_variance, svgf
+from denoise.variance import luminance_moments
+
+
+def machine() -> str:
+    cpu = "unknown CPU"
+    for line in Path("/proc/cpuinfo").read_text().splitlines():
+        if line.startswith("model name"):
+            cpu = line.split(":", 1)[1].strip()
+            break
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return (
+        f"{cpu}, {os.cpu_count()} cores (load average {load:.1f} at the start); Python {platform.python_version()}, "
+        f"torch {torch.__version__} ({torch.get_num_threads()} threads)"
+    )
+
+
+def frame(t: int, h: int, w: int, velocity: float = 2.0, seed: int = 0) -> dict[str, torch.Tensor]:
+    """A panning test frame: wall, box, slanted floor, a light and sky, 1-spp-like multiplicative noise."""
+    s = min(h, w) / 64.0
+    y = (torch.arange(h, dtype=torch.float32)[:, None].expand(h, w) + 0.5) / s
+    u = (torch.arange(w, dtype=torch.float32)[None, :].expand(h, w) + 0.5 - velocity * t) / s
+    depth = torch.full((h, w), 10.0)
+    mesh = torch.zeros(h, w)
+    normal = torch.zeros(3, h, w)
+    normal[2] = 1.0
+    checker = ((torch.floor(u / 8) + torch.floor(y / 8)) % 2 == 0).float()
+    albedo = torch.stack([0.3 + 0.5 * checker, 0.3 + 0.2 * checker, 0.2 + 0.1 * checker])
+    illum = 0.5 + 0.3 * torch.sin(u / 9.0) * torch.cos(y / 11.0)
+    box = (torch.remainder(u, 64) >= 16) & (torch.remainder(u, 64) < 40) & (y >= 12) & (y < 40)
+    mesh[box], depth[box] = 1.0, 4.0
+    floor = y >= 48
+    mesh[floor] = 2.0
+    depth = torch.where(floor, 6.0 - 0.05 * (y - 48), depth)
+    normal[:, floor] = torch.tensor([0.0, 0.6, 0.8])[:, None]
+    sky = (torch.remainder(u, 64) < 8) & (y < 8)
+    mesh[sky], depth[sky] = -1.0, float("inf")
+    albedo[:, sky], normal[:, sky] = 0.0, 0.0
+    g = torch.Generator().manual_seed(seed * 1000 + t)
+    noise = -torch.log(torch.rand(3, h, w, generator=g).clamp_min(1e-12))
+    color = torch.where(sky, 0.3, albedo * illum * noise)
+    motion = torch.stack([torch.full((h, w), -velocity), torch.zeros(h, w)])
+    return {
+        k: v[None].contiguous()
+        for k, v in {
+            "color": color,
+            "albedo": albedo,
+            "normal": normal,
+            "depth": depth[None],
+            "mesh_id": mesh[None],
+            "motion": motion,
+            "emission": torch.zeros(3, h, w),
+        }.items()
+    }
+
+
+def best_of(fn: Callable[[], object], repeats: int) -> float:
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def first_call(fn: Callable[[], object]) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", nargs="+", default=["256x256", "1280x720"], help="WIDTHxHEIGHT")
+    ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--no-compile", action="store_true")
+    args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    print(f"Machine: {machine()}\n", flush=True)
+    rows = ["| method | size | ms per frame | first call (s) |", "|---|---|---:|---:|"]
+
+    def row(name: str, size: str, seconds: float, first: float | None = None) -> None:
+        rows.append(f"| {name} | {size} | {seconds * 1e3:.0f} | {'' if first is None else f'{first:.1f}'} |")
+        print(rows[-1], flush=True)
+
+    for size in args.sizes:
+        w, h = (int(v) for v in size.lower().split("x"))
+        frames = [frame(t, h, w) for t in range(args.repeats + 6)]
+        f = frames[0]
+        illum = demodulate_frame(f)
+        guides = make_guides(f["depth"], f["normal"])
+        var = spatial_variance(luminance_moments(illum), guides)
+        row("a-trous filter, 5 passes, eager", size, best_of(lambda: atrous(illum, var, guides, 5), args.repeats))
+        if not args.no_compile:
+            first = first_call(lambda: atrous(illum, var, guides, 5, compile=True))
+            t = best_of(lambda: atrous(illum, var, guides, 5, compile=True), args.repeats)
+            row("a-trous filter, 5 passes, torch.compile", size, t, first)
+        m = make_method("atrous")
+        row("atrous method (spatial variance + 5 passes), eager", size, best_of(lambda: m(f), args.repeats))
+        for compiled in (False, True) if not args.no_compile else (False,):
+            params = SVGFParams(compile=compiled)
+            _, state = svgf(frames[0], None, params)
+            for fr in frames[1:4]:  # reach steady state (history >= 4 away from disocclusions)
+                _, state = svgf(fr, state, params)
+            times = []
+            for fr in frames[4 : 4 + args.repeats]:
+                t0 = time.perf_counter()
+                _, state = svgf(fr, state, params)
+                times.append(time.perf_counter() - t0)
+            row(f"svgf, steady state, {'torch.compile' if compiled else 'eager'}", size, min(times))
+        try:
+            import pyoidn  # noqa: F401
+        except ImportError:
+            print("pyoidn not installed: no OIDN rows", flush=True)
+        else:
+            for quality in ("high", "fast"):
+                o = make_method("oidn", quality=quality)
+                first = first_call(lambda: o(f))
+                row(f"oidn {quality}", size, best_of(lambda: o(f), args.repeats), first)
+    print("\n" + "\n".join(rows))
+
+
+if __name__ == "__main__":
+    main()

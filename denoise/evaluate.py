@@ -250,7 +250,7 @@ def write_report(
     y0, x0 = (h - ch) // 2, (w - cw) // 2
     fig, ax = plt.subplots(1, len(panels), figsize=(2.6 * len(panels), 2.6 * ch / cw + 0.4))
     for a, (name, img) in zip(ax, panels, strict=True):
-        a.imshow(_display(img[..., y0 : y0 + ch, x0 : x0 + cw].float()))
+        a.imshow(_display(img[..., y0 : y0 + ch, x0 : x0 + cw].float()).numpy())
         a.set_title(name, fontsize=9)
         a.set_xticks([])
         a.set_yticks([])

@@ -15,6 +15,7 @@ import hashlib
 import json
 import math
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -598,6 +599,23 @@ LESSONS: dict[str, Callable[..., LessonResult]] = {
     "L13": lesson_l13, "L14": lesson_l14, "L15": lesson_l15, "L16": lesson_l16, "L18": lesson_l18,
 }  # fmt: skip
 
+#: Entry-point group of lessons that live in other packages (``denoise`` provides L17, the hybrid
+#: pipeline): torchrt never imports ``denoise``; the study finds it through its package metadata.
+PLUGIN_GROUP = "torchrt.lessons"
+
+
+def all_lessons() -> dict[str, Callable[..., LessonResult]]:
+    """:data:`LESSONS` plus the lessons installed packages register under :data:`PLUGIN_GROUP`, in lesson order."""
+    from importlib.metadata import entry_points
+
+    found = dict(LESSONS)
+    for ep in entry_points(group=PLUGIN_GROUP):
+        try:
+            found[ep.name] = ep.load()
+        except ImportError as exc:  # an optional package missing its dependencies: leave its lesson out
+            warnings.warn(f"lesson {ep.name} ({ep.value}) is not available: {exc}", stacklevel=2)
+    return dict(sorted(found.items(), key=lambda kv: int(kv[0][1:])))
+
 
 def run_study(
     lessons: list[str] | None = None,
@@ -606,21 +624,22 @@ def run_study(
     progress: bool = False,
     out_dir: Path | None = None,
 ) -> list[LessonResult]:
-    """Run the selected lessons (default: all of :data:`LESSONS`).
+    """Run the selected lessons (default: all of :func:`all_lessons`).
 
     Raises:
         ValueError: an unknown lesson id (the message lists the available ones).
     """
-    names = lessons or list(LESSONS)
-    unknown = [n for n in names if n not in LESSONS]
+    available = all_lessons()
+    names = lessons or list(available)
+    unknown = [n for n in names if n not in available]
     if unknown:
-        raise ValueError(f"unknown lesson {unknown[0]!r}; available: {', '.join(LESSONS)}")
+        raise ValueError(f"unknown lesson {unknown[0]!r}; available: {', '.join(available)}")
     results = []
     for name in names:
         if progress:
             print(f"running {name} ...", flush=True)
         kwargs = {"out_dir": out_dir} if name == "L7" else {}
-        results.append(LESSONS[name](quick=quick, cache_dir=cache_dir, **kwargs))
+        results.append(available[name](quick=quick, cache_dir=cache_dir, **kwargs))
     return results
 
 

@@ -128,3 +128,20 @@ def test_generic_map_over_a_grid(backend):
     assert [v for v, _ in got] == [10 * a + b for a, b in grid]
     assert sorted(done) == list(range(len(grid)))
     assert all(pid != os.getpid() for _, pid in got)  # ran in the workers
+
+
+def test_evaluation_cells_run_on_ray_equal_local(backend):
+    """The evaluation grid's cells (one denoising method over a sequence each) give the local numbers."""
+    from denoise.evaluate import _run_methods
+
+    g = torch.Generator().manual_seed(0)
+    ref = torch.rand(1, 3, 12, 16, generator=g)
+    normal = torch.zeros(1, 3, 12, 16)
+    normal[:, 2] = 1.0
+    guides = {"normal": normal, "depth": torch.full((1, 1, 12, 16), 2.0)}
+    frames = [{"color": ref * (0.5 + torch.rand(1, 3, 12, 16, generator=g)), **guides} for _ in range(3)]
+    here = _run_methods("local", frames, [ref] * 3, ["noisy", "bilateral"], 1, 0)
+    there = _run_methods(backend, frames, [ref] * 3, ["noisy", "bilateral"], 1, 0)
+    assert [r.name for r in there] == ["noisy", "bilateral"]
+    for a, b in zip(here, there, strict=True):
+        assert a.per_frame["relmse"] == b.per_frame["relmse"]

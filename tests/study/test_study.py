@@ -8,7 +8,7 @@ import torch
 
 from torchrt.cli import main
 from torchrt.sampling.samplers import Sampler
-from torchrt.study import LESSONS, high_frequency_fraction, l2_star_discrepancy, run_study
+from torchrt.study import all_lessons, high_frequency_fraction, l2_star_discrepancy, run_study
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +26,8 @@ NOT_YET_REPRODUCED: set[str] = set()
 
 def test_every_lesson_direction_agrees(quick_results):
     results, _ = quick_results
-    assert [r.lesson for r in results] == list(LESSONS)
+    assert [r.lesson for r in results] == list(all_lessons())
+    assert "L17" in all_lessons()  # registered by the denoise package
     bad = [(r.lesson, r.torchrt_figure) for r in results if not r.agrees and r.lesson not in NOT_YET_REPRODUCED]
     assert not bad, bad
     for r in results:

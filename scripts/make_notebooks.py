@@ -238,6 +238,78 @@ Markdown(format_table(run_study(lessons, quick=QUICK, cache_dir=CACHE)))""",
     ),
 ]
 
+NB5 = [
+    (
+        "md",
+        "# The hybrid 1-spp pipeline and denoising (lesson L17)\n\nOne path per pixel and a first-hit "
+        "G-buffer per frame, then the denoisers of the `denoise` package: temporal accumulation through "
+        "motion-vector reprojection, SVGF's variance-guided a-trous filter (Schied et al. 2017), a "
+        "SEED-style variance-driven bilateral filter, and Intel Open Image Denoise per frame.",
+    ),
+    ("code", HEAD),
+    (
+        "code",
+        """import denoise
+from denoise.evaluate import evaluate
+from denoise.study import SCENE
+
+RES = (48, 32) if QUICK else (160, 120)
+FRAMES = 6 if QUICK else 16
+seq = torchrt.render_sequence(SCENE, range(FRAMES), spp=1, reference_spp=16 if QUICK else 256,
+                              cache_dir=CACHE / "nb05", overrides={"resolution": list(RES)}, max_depth=3,
+                              progress=False)
+last = seq.outputs[-1]
+print(sorted(last))""",
+    ),
+    ("md", "## The G-buffer of one frame: what the denoisers see besides the noisy colour"),
+    (
+        "code",
+        """def show(img, ax, title, cmap=None):
+    img = img[0].float()
+    ax.imshow(img.permute(1, 2, 0).clamp(0, 1) ** (1 / 2.2) if img.shape[0] == 3 else img[0], cmap=cmap)
+    ax.set_title(title); ax.set_xticks([]); ax.set_yticks([])
+
+fig, ax = plt.subplots(2, 4, figsize=(14, 6))
+show(last["color"], ax[0, 0], "1 spp colour")
+show(last["albedo"], ax[0, 1], "albedo")
+show(last["normal"] * 0.5 + 0.5, ax[0, 2], "normal")
+show(last["depth"].clamp(max=20), ax[0, 3], "depth", "magma")
+show(last["emission"], ax[1, 0], "emission (kept out of the filters)")
+show(last["motion"].norm(dim=1, keepdim=True), ax[1, 1], "|motion| (pixels)", "viridis")
+show(last["mesh_id"], ax[1, 2], "mesh id", "tab20")
+show(torchrt.sequence.irradiance(last), ax[1, 3], "demodulated irradiance")""",
+    ),
+    ("md", "## SVGF stage by stage: history length, variance, output"),
+    (
+        "code",
+        """state, outs = None, []
+for frame in seq.outputs:
+    out, state = denoise.svgf(dict(frame.items()), state)
+    outs.append(out)
+variance = (state.moments[:, 1:2] - state.moments[:, :1] ** 2).clamp(min=0)
+fig, ax = plt.subplots(1, 4, figsize=(14, 3.5))
+show(state.history_len / state.history_len.max(), ax[0], "history length (disocclusions reset it)", "viridis")
+show(variance.sqrt() / variance.sqrt().max().clamp(min=1e-6), ax[1], "temporal luminance std", "magma")
+show(outs[-1], ax[2], "SVGF")
+show(seq.references[-1], ax[3], "reference")""",
+    ),
+    ("md", "## Every method on the same frames, scored against the references"),
+    (
+        "code",
+        """methods = ["noisy", "temporal", "atrous", "bilateral", "svgf"] + ([] if QUICK else ["oidn"])
+results = evaluate([dict(o.items()) for o in seq.outputs], seq.references, methods,
+                   warmup=min(8, FRAMES - 2), progress=False)
+fig, ax = plt.subplots(1, 2, figsize=(12, 4))
+for r in results:
+    ax[0].semilogy(r.per_frame["relmse"], label=r.name)
+ax[0].set_title("relMSE per frame"); ax[0].set_xlabel("frame"); ax[0].legend()
+ax[1].bar([r.name for r in results], [r.temporal.get("all", 0) for r in results])
+ax[1].set_title("temporal error (flicker against the reference)")
+for r in results:
+    print(f"{r.name:10s} relMSE {r.mean('relmse'):.4f}  s/frame {sum(r.seconds) / len(r.seconds):.3f}")""",
+    ),
+]
+
 
 def write(path: Path, cells: list[tuple[str, str]]) -> None:
     nb = nbf.v4.new_notebook()
@@ -253,4 +325,5 @@ if __name__ == "__main__":
     write(out / "02_sample_patterns.ipynb", NB2)
     write(out / "03_light_sampling.ipynb", NB3)
     write(out / "04_variance_and_fireflies.ipynb", NB4)
+    write(out / "05_denoising.ipynb", NB5)
     print(sorted(p.name for p in out.glob("*.ipynb")))

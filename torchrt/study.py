@@ -24,7 +24,7 @@ import torch
 
 from torchrt.render import render
 from torchrt.sampling.samplers import Sampler
-from torchrt.scene.builtin import load_builtin
+from torchrt.scene.builtin import SCENES_DIR, load_builtin
 
 __all__ = ["LESSONS", "LessonResult", "format_table", "reference", "run_study"]
 
@@ -68,6 +68,9 @@ def reference(
     """
     scene_options = scene_options or {}
     fields = {"scene": scene, "res": resolution, "spp": spp, **{k: str(v) for k, v in options.items()}}
+    file = SCENES_DIR / f"{scene}.json"
+    if file.is_file():  # an edited scene file must not be served a reference of its old self
+        fields["file"] = hashlib.sha1(file.read_bytes()).hexdigest()[:16]
     if integrator != "ao":
         fields |= {"integrator": integrator, **{f"scene.{k}": str(v) for k, v in scene_options.items()}}
     key = json.dumps(fields, sort_keys=True)

@@ -14,7 +14,7 @@ NOTEBOOKS = sorted((Path(__file__).resolve().parents[2] / "notebooks").glob("*.i
 def test_notebooks_exist():
     assert {p.name for p in NOTEBOOKS} >= {
         "01_monte_carlo_and_ao.ipynb", "02_sample_patterns.ipynb", "03_light_sampling.ipynb",
-        "04_variance_and_fireflies.ipynb",
+        "04_variance_and_fireflies.ipynb", "05_denoising.ipynb",
     }
 
 

@@ -83,3 +83,24 @@ def test_cli_study_json(tmp_path, capsys):
     assert [r["lesson"] for r in rows] == ["L6", "L13"] and all(r["agrees"] for r in rows)
     with pytest.raises(ValueError, match="unknown lesson 'L99'; available: L1"):
         run_study(["L99"])
+
+
+def test_a_reference_follows_its_scene_file(tmp_path, monkeypatch):
+    """The reference cache key includes the scene file's content: an edited scene is rendered again."""
+    import shutil
+
+    from torchrt import study
+
+    scenes = tmp_path / "scenes"
+    shutil.copytree(study.SCENES_DIR, scenes, ignore=shutil.ignore_patterns("*.obj", "validation", "textures"))
+    (scenes / "meshes").mkdir(exist_ok=True)
+    monkeypatch.setattr(study, "SCENES_DIR", scenes)
+    monkeypatch.setattr("torchrt.scene.builtin.SCENES_DIR", scenes)
+    first = study.reference("two_sphere_lights", (8, 6), 2, tmp_path / "cache", integrator="direct")
+    study.reference("two_sphere_lights", (8, 6), 2, tmp_path / "cache", integrator="direct")
+    assert len(list((tmp_path / "cache").glob("*.exr"))) == 1
+    text = (scenes / "two_sphere_lights.json").read_text()
+    (scenes / "two_sphere_lights.json").write_text(text.replace('"seed": 0', '"seed": 1') + "\n")
+    study.reference("two_sphere_lights", (8, 6), 2, tmp_path / "cache", integrator="direct")
+    assert len(list((tmp_path / "cache").glob("*.exr"))) == 2
+    assert first.shape == (1, 3, 6, 8)

@@ -21,11 +21,13 @@ def small_render():
 def test_render_channels_and_contract(small_render):
     _, out = small_render
     assert set(out) == {
-        "color", "albedo", "normal", "depth", "position", "mesh_id", "emission", "spp", "variance", "relative_variance"
+        "color", "albedo", "normal", "depth", "position", "mesh_id", "emission", "spp", "variance", "relative_variance",
+        "motion",
     }
     for name, t in out.items():
         assert t.dtype == torch.float32 and t.shape[0] == 1 and t.shape[2:] == (32, 48), name
     assert bool(torch.isfinite(out["color"]).all())
+    assert float(out["motion"].abs().max()) < 1e-3  # a still scene: nothing moves between frames
     hit = out["mesh_id"][0, 0] >= 0
     assert 0.5 < float(hit.float().mean()) < 1.0  # the sky is visible above the ground
     assert bool(torch.isinf(out["depth"][0, 0][~hit]).all())

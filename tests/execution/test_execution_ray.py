@@ -145,3 +145,30 @@ def test_evaluation_cells_run_on_ray_equal_local(backend):
     assert [r.name for r in there] == ["noisy", "bilateral"]
     for a, b in zip(here, there, strict=True):
         assert a.per_frame["relmse"] == b.per_frame["relmse"]
+
+
+def test_cli_frames_and_the_evaluation_script_run_on_ray(backend, tmp_path):
+    """`torchrt render --frames a:b --backend ray` and `denoise.evaluate --backend ray` give the local results."""
+    from denoise.evaluate import main as evaluate_main
+    from torchrt.cli import main as torchrt_main
+    from torchrt.io import read_exr
+
+    args = ["render", "scenes/animated_room.json", "--frames", "0:2", "--spp", "1", "--resolution", "16x12",
+            "--max-depth", "2"]  # fmt: skip
+    assert torchrt_main([*args, "-o", str(tmp_path / "ray"), "--backend", "ray"]) == 0
+    assert torchrt_main([*args, "-o", str(tmp_path / "local")]) == 0
+    for f in ("frame_0000.exr", "frame_0001.exr"):
+        a, b = read_exr(tmp_path / "ray" / f), read_exr(tmp_path / "local" / f)
+        assert set(a) == set(b) and all(torch.equal(a[k], b[k]) for k in a), f
+    assert ray.is_initialized()  # the command joined this session and left it running
+    ev = ["--scene", "scenes/animated_room.json", "--frames", "2", "--resolution", "16x12", "--reference-spp", "2",
+          "--max-depth", "2", "--methods", "noisy,temporal", "--warmup", "1",
+          "--cache-dir", str(tmp_path / "c")]  # fmt: skip
+    assert evaluate_main([*ev, "--out", str(tmp_path / "ev_ray"), "--backend", "ray"]) == 0
+    assert evaluate_main([*ev, "--out", str(tmp_path / "ev_local")]) == 0
+    import json
+
+    ray_numbers = json.loads((tmp_path / "ev_ray" / "results.json").read_text())["methods"]
+    local_numbers = json.loads((tmp_path / "ev_local" / "results.json").read_text())["methods"]
+    for m in ("noisy", "temporal"):
+        assert ray_numbers[m]["per_frame"] == local_numbers[m]["per_frame"], m

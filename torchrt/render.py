@@ -114,7 +114,9 @@ def render(
             inf), ``ao_sampling`` (``"cosine"`` (default) or ``"uniform"``).
 
     Returns:
-        RenderOutput with color, albedo, normal, depth, position, mesh_id, spp and (where a
+        RenderOutput with color, albedo, normal, depth, position, mesh_id, spp, ``moments`` (the
+        per-pixel means of the samples' luminance and squared luminance), ``motion`` (where the
+        integrator gives positions: pixels to the previous frame) and (where a
         pixel has 2 or more samples) ``variance`` (the variance of each pixel's mean colour) and
         ``relative_variance`` (that over ``mean^2 + 0.01``), from float64 Welford statistics.
         albedo, normal and emission are averages over samples; depth, position and mesh id come
@@ -251,6 +253,9 @@ def _prepare(
             else:
                 ch["color"] = clamp_samples(ch["color"], clamp, clamp_mode)[0]
         ch.pop("indirect", None)
+        c = torch.nan_to_num(ch["color"], nan=0.0, posinf=0.0, neginf=0.0)
+        lum = 0.2126 * c[:, 0] + 0.7152 * c[:, 1] + 0.0722 * c[:, 2]
+        ch["moments"] = torch.stack([lum, lum * lum], 1)  # averaged per pixel: E[l], E[l^2] (SVGF's moments)
         return ch
 
     # A checkpoint may be continued to more samples unless the sampler's points depend on spp.

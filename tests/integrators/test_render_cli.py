@@ -22,7 +22,7 @@ def test_render_channels_and_contract(small_render):
     _, out = small_render
     assert set(out) == {
         "color", "albedo", "normal", "depth", "position", "mesh_id", "emission", "spp", "variance", "relative_variance",
-        "motion",
+        "motion", "moments",
     }
     for name, t in out.items():
         assert t.dtype == torch.float32 and t.shape[0] == 1 and t.shape[2:] == (32, 48), name

@@ -48,3 +48,16 @@ def test_bad_ranges_and_options_are_refused(scene):
         merge_samples(scene, [b0, b2], spp=3)
     with pytest.raises(ValueError, match="cover"):
         merge_samples(scene, [b0], spp=3)
+
+
+def test_moments_channel_is_the_mean_luminance_and_its_square(scene):
+    out = torchrt.render(scene, spp=8, seed=5)
+    block = render_samples(scene, 0, 8, spp=8, seed=5)
+    c = block.channels["color"].double()
+    lum = 0.2126 * c[..., 0] + 0.7152 * c[..., 1] + 0.0722 * c[..., 2]  # (8, P)
+    h, w = out["color"].shape[2:]
+    m1 = lum.mean(0).reshape(h, w)
+    m2 = (lum * lum).mean(0).reshape(h, w)
+    torch.testing.assert_close(out["moments"][0, 0].double(), m1, rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(out["moments"][0, 1].double(), m2, rtol=1e-5, atol=1e-6)
+    assert float((out["moments"][0, 1] - out["moments"][0, 0] ** 2).min()) > -1e-5

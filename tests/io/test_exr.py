@@ -26,6 +26,7 @@ EXPECTED_NAMES = {
     "motion": ("motion.X", "motion.Y"),
     "variance": ("variance.R", "variance.G", "variance.B"),
     "relative_variance": ("relative_variance.R", "relative_variance.G", "relative_variance.B"),
+    "moments": ("moments.M1", "moments.M2"),
     "spp": ("spp.Y",),
 }
 

@@ -11,7 +11,7 @@ __all__ = ["CHANNELS", "RenderOutput", "lanes_to_image"]
 #: Channel names and their widths. Integrators fill the ones they make; absent ones are absent.
 CHANNELS = {
     "color": 3, "albedo": 3, "normal": 3, "depth": 1, "position": 3, "mesh_id": 1,
-    "emission": 3, "motion": 2, "variance": 3, "relative_variance": 3, "spp": 1,
+    "emission": 3, "motion": 2, "variance": 3, "relative_variance": 3, "moments": 2, "spp": 1,
 }  # fmt: skip
 
 

@@ -13,6 +13,7 @@ channel        EXR channels
 ``position``   ``position.X``, ``position.Y``, ``position.Z``
 ``depth``      ``depth.Z`` (``Z`` is OpenEXR's standard depth name)
 ``motion``     ``motion.X``, ``motion.Y``
+``moments``    ``moments.M1``, ``moments.M2`` (mean luminance and mean squared luminance of the samples)
 ``mesh_id``    ``mesh_id.id`` (``id`` is OpenEXR's standard object-id name; stored as float, -1 = none)
 ``spp``        ``spp.Y`` (``Y`` is OpenEXR's standard single-value name)
 other names    ``name.R``, ``name.G``, ``name.B``, ``name.A`` (the first C of them, C in 1..4)
@@ -63,7 +64,8 @@ _GENERIC = ("R", "G", "B", "A")
 
 _NAMED: dict[str, tuple[str, ...]] = {
     "color": _RGB, "albedo": _RGB, "normal": _XYZ, "depth": ("Z",), "position": _XYZ,
-    "mesh_id": ("id",), "emission": _RGB, "motion": ("X", "Y"), "variance": _RGB, "relative_variance": _RGB,
+    "mesh_id": ("id",), "emission": _RGB, "motion": ("X", "Y"), "moments": ("M1", "M2"), "variance": _RGB,
+    "relative_variance": _RGB,
     "spp": ("Y",),
 }  # fmt: skip
 

@@ -15,21 +15,17 @@ import os
 import platform
 import time
 from collections.abc import Callable
-from pathlib import Path
 
 import torch
+from _machine import cpu_model, load_average
 
 from denoise import SVGFParams, atrous, demodulate_frame, make_guides, make_method, spatial_variance, svgf
 from denoise.variance import luminance_moments
 
 
 def machine() -> str:
-    cpu = "unknown CPU"
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            cpu = line.split(":", 1)[1].strip()
-            break
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    cpu = cpu_model()
+    load = load_average()
     return (
         f"{cpu}, {os.cpu_count()} cores (load average {load:.1f} at the start); Python {platform.python_version()}, "
         f"torch {torch.__version__} ({torch.get_num_threads()} threads)"

@@ -28,6 +28,7 @@ from pathlib import Path
 os.environ.setdefault("TORCHRT_COMPILE", "0")
 
 import torch
+from _machine import cpu_model, load_average
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
@@ -40,14 +41,10 @@ CORNELL = ROOT / "scenes" / "cornell_box.json"
 
 
 def machine() -> str:
-    cpu = "unknown CPU"
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            cpu = line.split(":", 1)[1].strip()
-            break
+    cpu = cpu_model()
     import ray
 
-    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    load = load_average()
     return (
         f"{cpu}, {os.cpu_count()} cores (load average {load:.1f} at the start); Python {platform.python_version()}, "
         f"torch {torch.__version__} (default {torch.get_num_threads()} intra-op threads), ray {ray.__version__}"

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import trimesh
+from _machine import cpu_model
 
 from torchrt import Scene
 from torchrt.camera import PerspectiveCamera
@@ -52,11 +53,7 @@ def rss_kib(field: str) -> int:
 
 
 def machine() -> str:
-    cpu = "unknown CPU"
-    for line in Path("/proc/cpuinfo").read_text().splitlines():
-        if line.startswith("model name"):
-            cpu = line.split(":", 1)[1].strip()
-            break
+    cpu = cpu_model()
     mem = rss_kib_total()
     return (
         f"{cpu}, {os.cpu_count()} cores, {mem / 2**20:.0f} GiB; Python {platform.python_version()}, "

@@ -130,14 +130,20 @@ def test_bad_options_are_named(option: str, value: object, message: str) -> None
         render(_area_light_room(), spp=1, integrator="path", **{option: value})
 
 
-def test_mirror_reflects_emitter_without_mis() -> None:
-    """A delta BSDF sees emitters through BSDF sampling only (weight 1): a mirror shows the light."""
+def _mirror_facing_light() -> Scene:
+    """A mirror quad that fills a narrow view, with a radiance-3 sphere light behind the camera."""
     scene = Scene()
     mirror = parse_material({"type": "conductor", "material": "none"}, "m")
     quad = torch.tensor([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
     scene.add_mesh(quad, torch.tensor([[0, 1, 2], [0, 2, 3]]), material=mirror)
     scene.add_sphere([0.0, 0.0, 5.0], 1.0, emitter=parse_emitter({"type": "area", "radiance": 3.0}, "e", ("area",)))
     scene.camera = PerspectiveCamera.from_look_at([0, 0, 2], [0, 0, 0], [0, 1, 0], 10.0, 4, 4)
+    return scene
+
+
+def test_mirror_reflects_emitter_without_mis() -> None:
+    """A delta BSDF sees emitters through BSDF sampling only (weight 1): a mirror shows the light."""
+    scene = _mirror_facing_light()
     out = render(scene, spp=4, integrator="path", max_depth=3)
     torch.testing.assert_close(out["color"], torch.full_like(out["color"], 3.0))
     assert math.isfinite(float(out["color"].sum()))
@@ -145,12 +151,7 @@ def test_mirror_reflects_emitter_without_mis() -> None:
 
 def test_hide_specular_emitters_hides_the_lights_mirror_image_only() -> None:
     """hide_emitters=True hides what the camera sees directly; "specular" also the mirror image of the light."""
-    scene = Scene()
-    mirror = parse_material({"type": "conductor", "material": "none"}, "m")
-    quad = torch.tensor([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
-    scene.add_mesh(quad, torch.tensor([[0, 1, 2], [0, 2, 3]]), material=mirror)
-    scene.add_sphere([0.0, 0.0, 5.0], 1.0, emitter=parse_emitter({"type": "area", "radiance": 3.0}, "e", ("area",)))
-    scene.camera = PerspectiveCamera.from_look_at([0, 0, 2], [0, 0, 0], [0, 1, 0], 10.0, 4, 4)
+    scene = _mirror_facing_light()
     shown = render(scene, spp=2, max_depth=3, hide_emitters=True)
     hidden = render(scene, spp=2, max_depth=3, hide_emitters="specular")
     torch.testing.assert_close(shown["color"], torch.full_like(shown["color"], 3.0))

@@ -7,7 +7,8 @@ STAMP := $(VENV)/.setup-stamp
 .PHONY: setup render test test-slow lint bench clean
 
 # torch==2.13.0 (CPU wheel on local disk) goes in first, so that no dependency pulls a CUDA build.
-$(STAMP): pyproject.toml
+# The editable install also compiles the native ray kernel (setup.py, about 3 s).
+$(STAMP): pyproject.toml setup.py torchrt/geometry/csrc/rays.cpp torchrt/geometry/csrc/flags.py
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet torch==2.13.0

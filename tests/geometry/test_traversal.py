@@ -7,14 +7,21 @@ from torchrt import Scene
 from torchrt.geometry.traversal import traverse
 from torchrt.testing import brute_force_closest_hit
 
+#: Every oracle test runs on both accelerators; float64 scenes have only the tensor traversal.
+PATHS = [
+    pytest.param(torch.float32, "native", id="f32-native"),
+    pytest.param(torch.float32, "tensor", id="f32-tensor"),
+    pytest.param(torch.float64, "tensor", id="f64-tensor"),
+]
 
-def _soup(gen, n_tri=400, n_sph=12, dtype=torch.float32):
+
+def _soup(gen, n_tri=400, n_sph=12, dtype=torch.float32, accel="auto"):
     v0 = torch.rand(n_tri, 3, generator=gen, dtype=dtype) * 4 - 2
     tri = v0[:, None, :] + (torch.rand(n_tri, 2, 3, generator=gen, dtype=dtype) - 0.5) * 1.5
     tri = torch.cat([v0[:, None], tri], 1)
     centers = torch.rand(n_sph, 3, generator=gen, dtype=dtype) * 4 - 2
     radii = torch.rand(n_sph, generator=gen, dtype=dtype) * 0.3 + 0.05
-    scene = Scene(dtype=dtype, leaf_size=4)
+    scene = Scene(dtype=dtype, leaf_size=4, accel=accel)
     scene.add_mesh(tri.reshape(-1, 3), torch.arange(3 * n_tri).reshape(-1, 3))
     for c, r in zip(centers, radii, strict=True):
         scene.add_sphere(c, float(r))
@@ -28,8 +35,9 @@ def _rays(gen, n, dtype=torch.float32):
 
 
 @pytest.mark.parametrize("leaf_size", [1, 4, 8])
-def test_closest_hit_equals_brute_force_soup(gen, dtype, leaf_size):
-    scene, tri, centers, radii = _soup(gen, dtype=dtype)
+@pytest.mark.parametrize(("dtype", "accel"), PATHS)
+def test_closest_hit_equals_brute_force_soup(gen, dtype, accel, leaf_size):
+    scene, tri, centers, radii = _soup(gen, dtype=dtype, accel=accel)
     scene.leaf_size = leaf_size
     o, d = _rays(gen, 3000, dtype)
     hits = scene.trace(o, d)
@@ -43,8 +51,9 @@ def test_closest_hit_equals_brute_force_soup(gen, dtype, leaf_size):
     assert not torch.isnan(hits.t).any() and not torch.isnan(hits.uv).any()
 
 
-def test_occlusion_with_per_ray_t_max(gen):
-    scene, tri, centers, radii = _soup(gen)
+@pytest.mark.parametrize("accel", ["native", "tensor"])
+def test_occlusion_with_per_ray_t_max(gen, accel):
+    scene, tri, centers, radii = _soup(gen, accel=accel)
     o, d = _rays(gen, 3000)
     t, pid, _ = brute_force_closest_hit(o, d, tri, centers, radii)
     # Half the rays stop just short of their closest hit, half just beyond it; misses get random limits.
@@ -55,8 +64,9 @@ def test_occlusion_with_per_ray_t_max(gen):
     assert torch.equal(occ, expect)
 
 
-def test_bunny_closest_and_any_hit(gen, bunny_mesh):
-    scene = Scene()
+@pytest.mark.parametrize("accel", ["native", "tensor"])
+def test_bunny_closest_and_any_hit(gen, bunny_mesh, accel):
+    scene = Scene(accel=accel)
     scene.add_trimesh(bunny_mesh)
     lo, hi = scene.bounds()
     n = 1500
@@ -75,7 +85,7 @@ def test_bunny_closest_and_any_hit(gen, bunny_mesh):
 def test_batch_size_and_order_invariance(gen):
     scene, _, _, _ = _soup(gen)
     o, d = _rays(gen, 2000)
-    data = scene.build()._data
+    data = scene.traversal_data
     inf, zero = torch.full((2000,), float("inf")), torch.zeros(2000)
     ref = traverse(data, o, d, zero, inf)
     small = traverse(data, o, d, zero, inf, batch_size=37)
@@ -89,7 +99,7 @@ def test_batch_size_and_order_invariance(gen):
 def test_compiled_step_equals_eager(gen):
     scene, _, _, _ = _soup(gen, n_tri=200, n_sph=4)
     o, d = _rays(gen, 4096)
-    data = scene.build()._data
+    data = scene.traversal_data
     inf, zero = torch.full((4096,), float("inf")), torch.zeros(4096)
     for any_hit in (False, True):
         eager = traverse(data, o, d, zero, inf, any_hit=any_hit, compile=False)

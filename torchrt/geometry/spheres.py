@@ -19,6 +19,19 @@ import torch
 __all__ = ["intersect_spheres", "sphere_uv"]
 
 
+def _sqrt_rounded(x: torch.Tensor) -> torch.Tensor:
+    """The correctly rounded square root, on every backend.
+
+    torch's float32 ``sqrt`` on the CPU goes through MKL and is sometimes one ulp off, so the root
+    is taken in float64 and rounded once. That is the correctly rounded float32 root: the exact
+    root of a float32 lies at least about 2^-49 (relative) from any float32 rounding boundary, far
+    more than a float64 root's error. The native kernel's ``sqrtf`` gives the same bits.
+    """
+    if x.dtype != torch.float32:
+        return torch.sqrt(x)
+    return torch.sqrt(x.double()).to(x.dtype)
+
+
 def intersect_spheres(
     origin: torch.Tensor,
     direction: torch.Tensor,
@@ -53,7 +66,7 @@ def intersect_spheres(
     r2 = radius * radius
     disc = safe_a * (r2 - (closest * closest).sum(1))
     c = (f * f).sum(1) - r2
-    root = torch.sqrt(disc.clamp(min=0))
+    root = _sqrt_rounded(disc.clamp(min=0))
     q = -(beta + torch.copysign(root, beta))
     safe_q = torch.where(q == 0, torch.ones_like(q), q)
     ta = torch.where(q == 0, torch.zeros_like(q), c / safe_q)

@@ -15,6 +15,17 @@ The Python loop runs over steps only, and compacts the live rays every few steps
 
 Primitive data is stored in leaf order as (P,9) rows: a triangle's three vertices, or a
 sphere's centre and radius (``kind`` 1).
+
+The hit rule is free of visiting order. A candidate hit at ``t`` in a leaf whose box the ray
+enters at ``near`` is ranked by the key ``max(t, near)``, and equal keys go to the lower primitive
+id; the closest hit is the candidate with the smallest (key, id), and a box is skipped only when
+its entry lies beyond the best key. The key differs from ``t`` only for a hit that rounding puts in
+front of its own box (a hit on the box's face), and it is what makes the pruning safe: nothing in a
+skipped box could have ranked first. So any traversal order and any node width return the same
+hit, bit for bit: the native kernel (:mod:`torchrt.geometry.native`) visits 8-wide nodes nearest
+first and agrees with this binary traversal exactly. Plain "first hit found with the smallest t"
+would not: two hits within rounding of each other at a shared edge or vertex would then be
+decided by which leaf came first.
 """
 
 from __future__ import annotations
@@ -70,6 +81,8 @@ def _step(
     sp: torch.Tensor,
     stack: torch.Tensor,
     best_t: torch.Tensor,
+    best_k: torch.Tensor,
+    best_id: torch.Tensor,
     best_slot: torch.Tensor,
     best_u: torch.Tensor,
     best_v: torch.Tensor,
@@ -78,11 +91,13 @@ def _step(
     inv_dir: torch.Tensor,
     shear: torch.Tensor,
     t_min: torch.Tensor,
+    t_max: torch.Tensor,
     bounds: torch.Tensor,
     first: torch.Tensor,
     count: torch.Tensor,
     prims: torch.Tensor,
     kind: torch.Tensor,
+    prim_id: torch.Tensor,
     leaf_size: int,
     has_spheres: bool,
     any_hit: bool,
@@ -94,32 +109,40 @@ def _step(
     fst = first[node]
     is_leaf = alive & (cnt > 0)
     is_inner = alive & (cnt == 0)
-    # Internal nodes: test both children against the current closest hit.
+    # Internal nodes: test both children against the best key so far.
     left = torch.where(is_inner, fst, 0)
     box_l = bounds[left]
     box_r = bounds[left + 1]
-    hit_l, near_l = slab_test(origin, inv_dir, box_l[:, :3], box_l[:, 3:], t_min, best_t)
-    hit_r, near_r = slab_test(origin, inv_dir, box_r[:, :3], box_r[:, 3:], t_min, best_t)
+    hit_l, near_l = slab_test(origin, inv_dir, box_l[:, :3], box_l[:, 3:], t_min, best_k)
+    hit_r, near_r = slab_test(origin, inv_dir, box_r[:, :3], box_r[:, 3:], t_min, best_k)
     hit_l = hit_l & is_inner
     hit_r = hit_r & is_inner
-    # Leaves: intersect each primitive slot (masked lanes read slot 0, which stays in cache).
+    # Leaves: the entry distance of the leaf's own box ranks its hits (the order-free rule).
+    box_s = bounds[node]
+    _, near_s = slab_test(origin, inv_dir, box_s[:, :3], box_s[:, 3:], t_min, best_k)
+    # Each primitive slot (masked lanes read slot 0, which stays in cache).
     found = torch.zeros_like(alive)
     for j in range(leaf_size):
         active = is_leaf & (cnt > j)
         slot = torch.where(active, fst + j, 0)
         row = prims[slot]
-        hit, t, u, v = intersect_triangles(origin, shear, row[:, 0:3], row[:, 3:6], row[:, 6:9], t_min, best_t)
+        hit, t, u, v = intersect_triangles(origin, shear, row[:, 0:3], row[:, 3:6], row[:, 6:9], t_min, t_max)
         if has_spheres:
             is_sphere = kind[slot] == 1
-            hit_s, t_s = intersect_spheres(origin, direction, row[:, 0:3], row[:, 3], t_min, best_t)
+            hit_s, t_s = intersect_spheres(origin, direction, row[:, 0:3], row[:, 3], t_min, t_max)
             hit = torch.where(is_sphere, hit_s, hit)
             t = torch.where(is_sphere, t_s, t)
         hit = hit & active
-        best_t = torch.where(hit, t, best_t)
-        best_slot = torch.where(hit, slot, best_slot)
-        best_u = torch.where(hit, u, best_u)
-        best_v = torch.where(hit, v, best_v)
         found = found | hit
+        key = torch.maximum(t, near_s)
+        pid = prim_id[slot]
+        better = hit if any_hit else hit & ((key < best_k) | ((key == best_k) & (pid < best_id)))
+        best_t = torch.where(better, t, best_t)
+        best_k = torch.where(better, key, best_k)
+        best_id = torch.where(better, pid, best_id)
+        best_slot = torch.where(better, slot, best_slot)
+        best_u = torch.where(better, u, best_u)
+        best_v = torch.where(better, v, best_v)
     # Enter the nearer child, push the farther; otherwise pop.
     r_first = near_r < near_l
     both = hit_l & hit_r
@@ -134,7 +157,7 @@ def _step(
     if any_hit:
         new_cur = torch.where(found, -1, new_cur)
     new_sp = sp + both.long() - (pop & (sp > 0)).long()
-    return new_cur, new_sp, both, far, best_t, best_slot, best_u, best_v
+    return new_cur, new_sp, both, far, best_t, best_k, best_id, best_slot, best_u, best_v
 
 
 _COMPILED: dict[str, Callable[..., tuple[torch.Tensor, ...]]] = {}
@@ -234,18 +257,20 @@ def _traverse_batch(
     sp = torch.zeros(n, dtype=torch.int64, device=device)
     stack = torch.zeros((n, data.stack_size + 1), dtype=torch.int64, device=device)
     spare = data.stack_size
-    best_t = t_max.clone()
+    best_t = torch.full((n,), float("inf"), dtype=dtype, device=device)
+    best_k = t_max.clone()
+    best_id = torch.full((n,), torch.iinfo(torch.int64).max, dtype=torch.int64, device=device)
     best_slot = torch.full((n,), -1, dtype=torch.int64, device=device)
     best_u = torch.zeros(n, dtype=dtype, device=device)
     best_v = torch.zeros(n, dtype=dtype, device=device)
     res_t, res_slot, res_u, res_v = best_t.clone(), best_slot.clone(), best_u.clone(), best_v.clone()
-    o, d, tmin = origin, direction, t_min
+    o, d, tmin, tmax = origin, direction, t_min, t_max
     iterations = steps = 0
     while True:
         for _ in range(COMPACT_EVERY):
-            cur, sp_new, push, far, best_t, best_slot, best_u, best_v = step(
-                cur, sp, stack, best_t, best_slot, best_u, best_v, o, d, inv_dir, shear, tmin,
-                data.bounds, data.first, data.count, data.prims, data.kind,
+            cur, sp_new, push, far, best_t, best_k, best_id, best_slot, best_u, best_v = step(
+                cur, sp, stack, best_t, best_k, best_id, best_slot, best_u, best_v, o, d, inv_dir, shear, tmin, tmax,
+                data.bounds, data.first, data.count, data.prims, data.kind, data.prim_id,
                 data.leaf_size, data.has_spheres, any_hit,
             )  # fmt: skip
             stack.scatter_(1, torch.where(push, sp, spare)[:, None], far[:, None])
@@ -268,8 +293,9 @@ def _traverse_batch(
                 break
             keep = alive.nonzero().flatten()
             lanes, cur, sp, stack = lanes[keep], cur[keep], sp[keep], stack[keep]
-            best_t, best_slot, best_u, best_v = best_t[keep], best_slot[keep], best_u[keep], best_v[keep]
-            o, d, tmin, inv_dir, shear = o[keep], d[keep], tmin[keep], inv_dir[keep], shear[keep]
+            best_t, best_k, best_id = best_t[keep], best_k[keep], best_id[keep]
+            best_slot, best_u, best_v = best_slot[keep], best_u[keep], best_v[keep]
+            o, d, tmin, tmax, inv_dir, shear = o[keep], d[keep], tmin[keep], tmax[keep], inv_dir[keep], shear[keep]
     if stats is not None:
         stats["steps"] = stats.get("steps", 0) + steps
         stats["iterations"] = stats.get("iterations", 0) + iterations

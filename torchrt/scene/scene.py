@@ -1,27 +1,54 @@
 """The scene: triangle meshes and analytic spheres in one BVH, with the ray-casting contract.
 
 ``scene.trace(origins, directions, t_max)`` and ``scene.occluded(origins, directions, t_max)``
-are the public ray-casting core (DESIGN.md). A scene is built in code from triangle arrays,
-trimesh meshes or files, and spheres; the BVH is (re)built lazily on the first query after a
-change. Primitive ids are unified: triangles ``0..T-1`` in insertion order, then spheres
-``T..T+S-1``.
+are the public ray-casting core. A scene is built in code from triangle arrays, trimesh meshes
+or files, and spheres; the BVH is (re)built lazily on the first query after a change. Primitive
+ids are unified: triangles ``0..T-1`` in insertion order, then spheres ``T..T+S-1``.
+
+Two accelerators answer the queries, with identical results (docs/ray-queries.md):
+
+* ``"native"``: the compiled CPU kernel of :mod:`torchrt.geometry.native` (8-wide nodes, all
+  threads, any batch size); float32 scenes on the CPU;
+* ``"tensor"``: the tensorized traversal of :mod:`torchrt.geometry.traversal`, the portable path
+  for any device and dtype, and the reference the native kernel is tested against.
+
+``Scene(accel="auto")`` (the default, or ``TORCHRT_ACCEL``) takes the native kernel where it can
+run and loads, and the tensor traversal otherwise.
 """
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from torchrt._check import check_finite, check_shape
+from torchrt._check import ShapeError, check_finite, check_shape
 from torchrt.geometry.bvh import DEFAULT_BINS, DEFAULT_LEAF_SIZE, build_bvh
 from torchrt.geometry.spheres import sphere_uv
 from torchrt.geometry.traversal import TraversalData, traverse
 from torchrt.records import Hits, Rays
 
-__all__ = ["Scene", "SceneError", "SurfaceInteraction"]
+__all__ = ["ACCELS", "Scene", "SceneError", "SurfaceInteraction", "default_accel"]
+
+#: Accelerator choices of :class:`Scene` (and of ``TORCHRT_ACCEL``).
+ACCELS = ("auto", "native", "tensor")
+#: One-element float32 CPU bounds shared by native queries with a scalar t_min / t_max (never written).
+_BOUNDS: dict[float, torch.Tensor] = {}
+
+
+def default_accel() -> str:
+    """The accelerator ``TORCHRT_ACCEL`` asks for (``"auto"`` when unset).
+
+    Raises:
+        ValueError: the variable holds something other than one of :data:`ACCELS`.
+    """
+    value = os.environ.get("TORCHRT_ACCEL", "auto").strip().lower() or "auto"
+    if value not in ACCELS:
+        raise ValueError(f"TORCHRT_ACCEL must be one of {', '.join(ACCELS)}; got {value!r}")
+    return value
 
 
 class SceneError(ValueError):
@@ -66,6 +93,9 @@ class Scene:
         dtype: floating dtype of geometry and rays (float32 default; float64 for oracles).
         leaf_size: BVH leaf size (see :func:`torchrt.geometry.bvh.build_bvh`).
         bins: BVH SAH bins.
+        accel: ``"auto"``, ``"native"`` or ``"tensor"`` (None: ``TORCHRT_ACCEL``, default ``"auto"``).
+            ``"native"`` raises at the first query when it cannot run (a CUDA or float64 scene,
+            or a kernel that does not load); ``"auto"`` then falls back to the tensor traversal.
 
     Example:
         >>> scene = Scene()
@@ -81,15 +111,21 @@ class Scene:
         dtype: torch.dtype = torch.float32,
         leaf_size: int = DEFAULT_LEAF_SIZE,
         bins: int = DEFAULT_BINS,
+        accel: str | None = None,
     ) -> None:
         if dtype not in (torch.float32, torch.float64):
             raise TypeError(f"Scene dtype must be torch.float32 or torch.float64, got {dtype}")
+        accel = default_accel() if accel is None else accel
+        if accel not in ACCELS:
+            raise ValueError(f"accel must be one of {', '.join(ACCELS)}; got {accel!r}")
         self.device = torch.device(device)
         self.dtype = dtype
         self.leaf_size = leaf_size
         self.bins = bins
+        self.accel_request = accel
         self._shapes: list[_Shape] = []
         self._data: TraversalData | None = None
+        self._native: Any = None
         self.camera: Any = None
         self.build_seconds = 0.0
         # Filled by load_scene; code-built scenes may pass material/emitter to add_mesh/add_sphere.
@@ -254,12 +290,69 @@ class Scene:
         cross = torch.linalg.cross(self._tri[:, 1] - self._tri[:, 0], self._tri[:, 2] - self._tri[:, 0])
         keep = torch.cat([(cross != 0).any(1), torch.ones(len(spheres), dtype=torch.bool, device=self.device)])
         kept = keep.nonzero().flatten()
-        bvh = build_bvh(lo[kept].cpu(), hi[kept].cpu(), leaf_size=self.leaf_size, bins=self.bins).to(self.device)
+        use_native = self._resolve_accel() == "native"
+        if use_native:
+            from torchrt.geometry.native import NativeAccel, build_bvh_native
+
+            bvh = build_bvh_native(lo[kept].contiguous(), hi[kept].contiguous(), self.leaf_size, self.bins)
+        else:
+            bvh = build_bvh(lo[kept].cpu(), hi[kept].cpu(), leaf_size=self.leaf_size, bins=self.bins).to(self.device)
         self._data = TraversalData(bvh, prims[kept], kind[kept])
         self._data.prim_id = kept[bvh.order]
+        self._native = NativeAccel(bvh, self._data.prims, self._data.kind, self._data.prim_id) if use_native else None
         self.bvh = bvh
         self.build_seconds = time.perf_counter() - start
         return self
+
+    def _resolve_accel(self) -> str:
+        """``"native"`` or ``"tensor"``: what :attr:`accel_request` comes to for this scene here."""
+        if self.accel_request == "tensor":
+            return "tensor"
+        why = None
+        if self.device.type != "cpu" or self.dtype != torch.float32:
+            why = f"it runs float32 scenes on the CPU, this one is {self.dtype} on {self.device}"
+        else:
+            from torchrt.geometry import native
+
+            if not native.available():
+                why = f"the kernel is unavailable ({native.load_error()})"
+        if why is None:
+            return "native"
+        if self.accel_request == "native":
+            raise SceneError(f"accel='native' cannot run: {why}; use accel='auto' or 'tensor'")
+        return "tensor"
+
+    @property
+    def native_accel(self) -> Any:
+        """The :class:`~torchrt.geometry.native.NativeAccel` answering queries, or None on the tensor path."""
+        self._ready()
+        return self._native
+
+    @property
+    def traversal_data(self) -> TraversalData:
+        """The tree and leaf-ordered primitives that :func:`~torchrt.geometry.traversal.traverse` reads."""
+        return self._ready()
+
+    @property
+    def accel(self) -> str:
+        """The accelerator that answers this scene's queries: ``"native"`` or ``"tensor"``."""
+        self._ready()
+        return "native" if self._native is not None else "tensor"
+
+    def accel_description(self) -> str:
+        """One line for logs and ``torchrt info``: the accelerator and its tree."""
+        self._ready()
+        bvh = self.bvh
+        if self._native is not None:
+            w = self._native.wide
+            return (
+                f"native kernel, BVH{w.width} ({w.num_nodes} nodes, {w.depth} levels) over a binary SAH tree "
+                f"of {bvh.num_nodes} nodes, leaf size {bvh.leaf_size}"
+            )
+        return (
+            f"tensor traversal, binary SAH tree of {bvh.num_nodes} nodes, depth {bvh.depth}, "
+            f"leaf size {bvh.leaf_size}"
+        )
 
     # ------------------------------------------------------------------ queries
     @property
@@ -283,9 +376,7 @@ class Scene:
         assert self._data is not None
         return self._data
 
-    def _check_rays(
-        self, origins: torch.Tensor, directions: torch.Tensor, t_max: torch.Tensor | float | None
-    ) -> torch.Tensor:
+    def _check_rays_only(self, origins: torch.Tensor, directions: torch.Tensor) -> None:
         check_shape(origins, ["N", 3], "origins")
         check_shape(directions, ["N", 3], "directions")
         if origins.shape[0] != directions.shape[0]:
@@ -297,6 +388,11 @@ class Scene:
                 raise TypeError(f"{name} must be {self.dtype} like the scene, got {x.dtype}")
             if x.device != self.device:
                 raise ValueError(f"{name} are on {x.device}, the scene is on {self.device}")
+
+    def _check_rays(
+        self, origins: torch.Tensor, directions: torch.Tensor, t_max: torch.Tensor | float | None
+    ) -> torch.Tensor:
+        self._check_rays_only(origins, directions)
         n = origins.shape[0]
         if t_max is None:
             return torch.full((n,), float("inf"), dtype=self.dtype, device=self.device)
@@ -321,6 +417,32 @@ class Scene:
         d = torch.where(ok[:, None], directions, torch.ones_like(directions))
         return o, d, t_min_t, torch.where(ok, t_max_t, torch.full_like(t_max_t, -1.0))
 
+    def _native_interval(
+        self,
+        origins: torch.Tensor,
+        directions: torch.Tensor,
+        t_min: torch.Tensor | float,
+        t_max: torch.Tensor | float | None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Checks for the native kernel, which itself makes invalid rays miss: ``(t_min, t_max)`` as (N,) or (1,)."""
+        self._check_rays_only(origins, directions)
+        n = origins.shape[0]
+        return self._bound(t_min, "t_min", n), self._bound(float("inf") if t_max is None else t_max, "t_max", n)
+
+    def _bound(self, value: torch.Tensor | float, name: str, n: int) -> torch.Tensor:
+        if isinstance(value, float | int):
+            key = float(value)
+            cached = _BOUNDS.get(key)
+            if cached is None:
+                cached = _BOUNDS.setdefault(key, torch.full((1,), key, dtype=torch.float32))
+            return cached
+        t = torch.as_tensor(value, dtype=self.dtype, device=self.device)
+        if t.ndim == 0:
+            return t.reshape(1)
+        if t.shape != (n,):
+            raise ShapeError(f"{name} must be a scalar or have shape [{n}], got {list(t.shape)}")
+        return t
+
     def trace(
         self,
         origins: torch.Tensor,
@@ -338,17 +460,23 @@ class Scene:
             t_max: (N,) or scalar upper bound, default ``inf``.
             t_min: (N,) or scalar lower bound, default 0 (spawn rays with
                 :func:`torchrt.geometry.offset.spawn_rays` rather than raising it).
-            compile: force or forbid the compiled traversal step (default: ``TORCHRT_COMPILE``).
+            compile: force or forbid the compiled step of the tensor traversal (default:
+                ``TORCHRT_COMPILE``); the native kernel ignores it.
 
         Returns:
             :class:`~torchrt.records.Hits` with ``t``, ``prim_id`` (-1 on a miss) and ``uv``
             (triangle barycentrics, or the sphere's ``(phi/2pi, theta/pi)``).
         """
-        o, d, t_min_t, t_max_t = self._prepare(origins, directions, t_max, t_min)
-        t, prim, uv = traverse(self._ready(), o, d, t_min_t, t_max_t, any_hit=False, compile=compile)
+        data = self._ready()
+        if self._native is not None:
+            o, d = origins, directions
+            t, prim, uv = self._native.closest(o, d, *self._native_interval(o, d, t_min, t_max))
+        else:
+            o, d, t_min_t, t_max_t = self._prepare(origins, directions, t_max, t_min)
+            t, prim, uv = traverse(data, o, d, t_min_t, t_max_t, any_hit=False, compile=compile)
         num_tri = self._tri.shape[0]
         is_sph = prim >= num_tri
-        if bool(is_sph.any()):
+        if self._sph_c.shape[0] and bool(is_sph.any()):
             sid = (prim - num_tri).clamp(min=0)
             p = o + t.nan_to_num(posinf=0.0)[:, None] * d
             uv = torch.where(is_sph[:, None], sphere_uv(p - self._sph_c[sid]), uv)
@@ -371,8 +499,11 @@ class Scene:
         Returns:
             (N,) bool.
         """
+        data = self._ready()
+        if self._native is not None:
+            return self._native.occluded(origins, directions, *self._native_interval(origins, directions, t_min, t_max))
         o, d, t_min_t, t_max_t = self._prepare(origins, directions, t_max, t_min)
-        _, prim, _ = traverse(self._ready(), o, d, t_min_t, t_max_t, any_hit=True, compile=compile)
+        _, prim, _ = traverse(data, o, d, t_min_t, t_max_t, any_hit=True, compile=compile)
         return prim >= 0
 
     def interaction(self, origins: torch.Tensor, directions: torch.Tensor, hits: Hits) -> SurfaceInteraction:
@@ -419,5 +550,5 @@ class Scene:
     def __repr__(self) -> str:
         return (
             f"Scene(shapes={len(self._shapes)}, triangles={self.num_triangles}, spheres={self.num_spheres}, "
-            f"device={self.device}, dtype={self.dtype})"
+            f"device={self.device}, dtype={self.dtype}, accel={self.accel_request!r})"
         )

@@ -1,0 +1,325 @@
+"""The native ray kernel against the tensor traversal: the same tree, the same bits.
+
+Every comparison is exact (``torch.equal`` on t, primitive ids and barycentrics): the kernel
+repeats the tensor code's roundings and both use the order-free hit rule, so there is no
+tolerance to hide behind.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+import torch
+import trimesh
+
+from torchrt import Scene, SceneError
+from torchrt.geometry import native
+from torchrt.geometry.bvh import build_bvh
+
+pytestmark = pytest.mark.skipif(not native.available(), reason=f"native kernel unavailable: {native.load_error()}")
+
+
+def _same_tree(a, b) -> bool:
+    return (
+        torch.equal(a.bounds, b.bounds)
+        and torch.equal(a.first, b.first)
+        and torch.equal(a.count, b.count)
+        and torch.equal(a.order, b.order)
+        and a.depth == b.depth
+        and a.leaf_size == b.leaf_size
+    )
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 17, 500, 3000])
+@pytest.mark.parametrize("leaf_size", [1, 2, 4, 8])
+@pytest.mark.parametrize("bins", [2, 16, 32])
+def test_native_build_equals_tensor_build(gen, n, leaf_size, bins):
+    lo = torch.rand(n, 3, generator=gen) * 10
+    hi = lo + torch.rand(n, 3, generator=gen) * 0.5
+    assert _same_tree(build_bvh(lo, hi, leaf_size, bins), native.build_bvh_native(lo, hi, leaf_size, bins))
+
+
+def test_native_build_equals_tensor_build_degenerate_and_mesh(bunny_mesh):
+    lo, hi = torch.zeros(50, 3), torch.ones(50, 3)  # identical centroids: split by position
+    assert _same_tree(build_bvh(lo, hi, 4), native.build_bvh_native(lo, hi, 4, 16))
+    flat = torch.rand(300, 3, generator=torch.Generator().manual_seed(3))
+    flat[:, 2] = 0.5  # all boxes in one plane
+    assert _same_tree(build_bvh(flat, flat, 2), native.build_bvh_native(flat, flat, 2, 16))
+    tri = torch.tensor(bunny_mesh.vertices, dtype=torch.float32)[torch.tensor(bunny_mesh.faces)]
+    assert _same_tree(build_bvh(tri.amin(1), tri.amax(1)), native.build_bvh_native(tri.amin(1), tri.amax(1), 2, 16))
+    empty = native.build_bvh_native(torch.zeros(0, 3), torch.zeros(0, 3), 2, 16)
+    assert empty.num_nodes == 1 and int(empty.count[0]) == 0
+
+
+def test_native_build_rejects_bad_options():
+    lo = torch.zeros(4, 3)
+    with pytest.raises(ValueError, match="leaf_size"):
+        native.build_bvh_native(lo, lo, 0, 16)
+    with pytest.raises(ValueError, match="bins"):
+        native.build_bvh_native(lo, lo, 2, 300)
+    with pytest.raises(ValueError, match="float32 CPU"):
+        native.build_bvh_native(lo.double(), lo.double(), 2, 16)
+    with pytest.raises(ValueError, match="width"):
+        native.collapse(build_bvh(lo, lo + 1), width=6)
+
+
+def _soup(gen, n_tri=400, n_sph=12, leaf_size=4, accel="native"):
+    v0 = torch.rand(n_tri, 3, generator=gen) * 4 - 2
+    tri = torch.cat([v0[:, None], v0[:, None] + (torch.rand(n_tri, 2, 3, generator=gen) - 0.5) * 1.5], 1)
+    scene = Scene(leaf_size=leaf_size, accel=accel)
+    scene.add_mesh(tri.reshape(-1, 3), torch.arange(3 * n_tri).reshape(-1, 3))
+    for _ in range(n_sph):
+        scene.add_sphere(torch.rand(3, generator=gen) * 4 - 2, float(torch.rand(1, generator=gen)) * 0.3 + 0.05)
+    return scene
+
+
+def _twin(scene: Scene) -> Scene:
+    """The same shapes under the tensor traversal."""
+    other = Scene(leaf_size=scene.leaf_size, bins=scene.bins, accel="tensor")
+    other._shapes = list(scene._shapes)
+    other.materials, other.shape_emitters = list(scene.materials), list(scene.shape_emitters)
+    return other
+
+
+def _assert_same(scene: Scene, o, d, t_max=None, t_min=0.0) -> float:
+    """Native and tensor agree exactly on closest hits and occlusion; returns the hit fraction."""
+    assert scene.accel == "native"
+    ref = _twin(scene)
+    a, b = scene.trace(o, d, t_max, t_min), ref.trace(o, d, t_max, t_min)
+    assert torch.equal(a.prim_id, b.prim_id)
+    assert torch.equal(a.t, b.t)
+    assert torch.equal(a.uv, b.uv)
+    assert torch.equal(scene.occluded(o, d, t_max, t_min), ref.occluded(o, d, t_max, t_min))
+    return float((a.prim_id >= 0).double().mean())
+
+
+@pytest.mark.parametrize("leaf_size", [1, 2, 4, 8])
+@pytest.mark.parametrize("width", [4, 8])
+def test_soup_with_spheres_agrees_exactly(gen, leaf_size, width, monkeypatch):
+    monkeypatch.setattr(native, "DEFAULT_WIDTH", width)
+    scene = _soup(gen, leaf_size=leaf_size)
+    o = torch.randn(6000, 3, generator=gen) * 3
+    d = torch.rand(6000, 3, generator=gen) * 4 - 2 - o
+    assert scene.native_accel.width == width
+    assert _assert_same(scene, o, d) > 0.5
+
+
+def test_watertight_at_vertices_and_edges_from_inside(gen):
+    ico = trimesh.creation.icosphere(subdivisions=3)
+    v = torch.tensor(ico.vertices, dtype=torch.float32)
+    scene = Scene(accel="native")
+    scene.add_mesh(v, torch.tensor(ico.faces))
+    edges = torch.tensor(ico.edges_unique)
+    targets = torch.cat([v.repeat(4, 1), 0.5 * (v[edges[:, 0]] + v[edges[:, 1]])])
+    o = (torch.rand(targets.shape[0], 3, generator=gen) - 0.5) * 0.2
+    assert _assert_same(scene, o, targets - o) == 1.0  # every ray leaves the closed mesh through it
+
+
+def test_bunny_and_its_vertices(gen, bunny_mesh):
+    scene = Scene(accel="native")
+    scene.add_trimesh(bunny_mesh)
+    lo, hi = scene.bounds()
+    target = lo + (hi - lo) * torch.rand(20000, 3, generator=gen)
+    o = target + torch.nn.functional.normalize(torch.randn(20000, 3, generator=gen), dim=1) * 0.4
+    assert _assert_same(scene, o, target - o) > 0.3
+    bv = torch.tensor(bunny_mesh.vertices, dtype=torch.float32)
+    c = bv.mean(0).expand_as(bv).contiguous()
+    assert _assert_same(scene, c, bv - c) == 1.0
+
+
+def test_occlusion_and_closest_with_per_ray_bounds(gen):
+    scene = _soup(gen)
+    o = torch.randn(4000, 3, generator=gen) * 3
+    d = torch.rand(4000, 3, generator=gen) * 4 - 2 - o
+    t = scene.trace(o, d).t
+    factor = torch.where(torch.arange(4000) % 2 == 0, 0.999, 1.001)
+    t_max = torch.where(torch.isfinite(t), t * factor, torch.rand(4000, generator=gen) * 10)
+    t_min = torch.rand(4000, generator=gen) * 0.3
+    _assert_same(scene, o, d, t_max, t_min)
+    occ = scene.occluded(o, d, t_max)
+    assert torch.equal(occ, torch.isfinite(t) & (t < t_max))
+    _assert_same(scene, o, d, 0.7, 0.1)  # scalar bounds are shared by every ray
+
+
+def test_invalid_rays_and_empty_scene_miss(gen):
+    scene = _soup(gen)
+    o = torch.randn(8, 3, generator=gen)
+    d = torch.randn(8, 3, generator=gen)
+    d[0] = 0.0
+    d[1, 0] = float("nan")
+    o[2, 2] = float("inf")
+    d[3] = float("-inf")
+    hits = scene.trace(o, d)
+    assert (hits.prim_id[:4] == -1).all() and torch.isinf(hits.t[:4]).all() and (hits.uv[:4] == 0).all()
+    assert not scene.occluded(o, d)[:4].any()
+    _assert_same(scene, o, d)
+    empty = Scene(accel="native")
+    assert empty.accel == "native"
+    out = empty.trace(o, d)
+    assert (out.prim_id == -1).all() and not torch.isnan(out.t).any()
+    assert not empty.occluded(o, d).any()
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 255, 257, 1001])
+def test_batch_sizes(gen, n):
+    scene = _soup(gen)
+    o = torch.randn(n, 3, generator=gen) * 3
+    d = torch.rand(n, 3, generator=gen) * 4 - 2 - o
+    hits = scene.trace(o, d)
+    assert hits.t.shape == (n,) and hits.prim_id.shape == (n,) and hits.uv.shape == (n, 2)
+    assert scene.occluded(o, d).shape == (n,)
+    if n:
+        _assert_same(scene, o, d)
+
+
+def test_four_million_rays_equal_their_chunks(gen, bunny_mesh):
+    """A 4M-ray batch gives the bits of the same rays traced in small batches and in another order."""
+    scene = Scene(accel="native")
+    scene.add_trimesh(bunny_mesh)
+    lo, hi = scene.bounds()
+    n = 1 << 22
+    o = lo + (hi - lo) * torch.rand(n, 3, generator=gen) * 1.2 - 0.1 * (hi - lo)
+    d = torch.randn(n, 3, generator=gen)
+    big = scene.trace(o, d)
+    for sl in (slice(0, 4099), slice(n - 5000, n), slice(1 << 21, (1 << 21) + 333)):
+        part = scene.trace(o[sl], d[sl])
+        assert torch.equal(part.t, big.t[sl]) and torch.equal(part.prim_id, big.prim_id[sl])
+    perm = torch.randperm(n, generator=gen)[:50000]
+    shuffled = scene.trace(o[perm], d[perm])
+    assert torch.equal(shuffled.t, big.t[perm]) and torch.equal(shuffled.uv, big.uv[perm])
+    _assert_same(scene, o[perm[:3000]], d[perm[:3000]])
+
+
+def test_thread_counts_give_identical_bits(gen, bunny_mesh):
+    scene = Scene(accel="native")
+    scene.add_trimesh(bunny_mesh)
+    o = torch.randn(50000, 3, generator=gen) * 0.2
+    d = torch.randn(50000, 3, generator=gen)
+    threads = torch.get_num_threads()
+    try:
+        results = []
+        for k in (1, 2, 3):
+            torch.set_num_threads(k)
+            results.append((scene.trace(o, d), scene.occluded(o, d, 0.05)))
+    finally:
+        torch.set_num_threads(threads)
+    for hits, occ in results[1:]:
+        assert torch.equal(hits.t, results[0][0].t) and torch.equal(hits.prim_id, results[0][0].prim_id)
+        assert torch.equal(hits.uv, results[0][0].uv) and torch.equal(occ, results[0][1])
+
+
+def _child_trace(conn) -> None:
+    """Runs in a forked process, where the parent's worker threads are gone.
+
+    torch's own OpenMP pool does not survive a fork (a parallel torch op hangs there), so the scene
+    is built on one torch thread; the query then asks for two threads, and 2000 rays are enough for
+    the kernel to use its (fresh) worker pool while torch's ops stay below their parallel grain.
+    """
+    torch.set_num_threads(1)
+    scene = Scene(accel="native")
+    scene.add_sphere([0.0, 0.0, 0.0], 1.0)
+    accel = scene.native_accel
+    o = torch.zeros(2000, 3)
+    o[:, 2] = -3.0
+    d = torch.zeros(2000, 3)
+    d[:, 2] = 1.0
+    bounds = torch.zeros(1), torch.full((1,), float("inf"))
+    torch.set_num_threads(2)
+    t, _, _ = accel.closest(o, d, *bounds)
+    conn.send(float(t.sum()))
+
+
+def test_kernel_works_after_fork(gen):
+    scene = _soup(gen)
+    scene.trace(torch.randn(20000, 3, generator=gen), torch.randn(20000, 3, generator=gen))  # starts the workers
+    ctx = multiprocessing.get_context("fork")
+    parent, child = ctx.Pipe()
+    proc = ctx.Process(target=_child_trace, args=(child,))
+    proc.start()
+    assert parent.poll(60), "the forked child hung"
+    assert parent.recv() == pytest.approx(4000.0)
+    proc.join(10)
+    assert proc.exitcode == 0
+
+
+def test_custom_ops_in_a_compiled_graph(gen):
+    scene = _soup(gen, n_tri=50, n_sph=2)
+    acc = scene.native_accel
+    o = torch.randn(300, 3, generator=gen) * 3
+    d = torch.rand(300, 3, generator=gen) * 4 - 2 - o
+    t_min, t_max = torch.zeros(300), torch.full((300,), float("inf"))
+
+    def f(o, d):
+        t, prim, _ = acc.closest(o, d, t_min, t_max)
+        return torch.where(prim >= 0, t, 0.0) * 2.0, acc.occluded(o, d, t_min, t_max)
+
+    eager = f(o, d)
+    compiled = torch.compile(f, fullgraph=True, backend="eager")(o, d)
+    assert torch.equal(eager[0], compiled[0]) and torch.equal(eager[1], compiled[1])
+    direct = torch.ops.torchrt.closest_hit(*acc._args(), o, d, t_min, t_max, *acc._tree())
+    assert torch.equal(direct[0], acc.closest(o, d, t_min, t_max)[0])
+
+
+def test_accel_choice_and_errors(gen, monkeypatch):
+    assert Scene().accel_request == "auto"
+    scene = _soup(gen, accel="auto")
+    assert scene.accel == "native" and "BVH8" in scene.accel_description()
+    assert Scene(dtype=torch.float64, accel="auto").accel == "tensor"
+    with pytest.raises(SceneError, match="float32 scenes on the CPU"):
+        Scene(dtype=torch.float64, accel="native").build()
+    with pytest.raises(ValueError, match="accel must be one of auto, native, tensor"):
+        Scene(accel="embree")
+    monkeypatch.setenv("TORCHRT_ACCEL", "tensor")
+    assert Scene().accel_request == "tensor"
+    monkeypatch.setenv("TORCHRT_ACCEL", "gpu")
+    with pytest.raises(ValueError, match="TORCHRT_ACCEL must be one of"):
+        Scene()
+    with pytest.raises(TypeError, match="float32 CPU"):
+        scene.native_accel.closest(torch.zeros(2, 3).double(), torch.ones(2, 3).double(), torch.zeros(1), torch.ones(1))
+    with pytest.raises(ValueError, match=r"\(N,3\)"):
+        scene.native_accel.closest(torch.zeros(2, 3), torch.ones(3, 3), torch.zeros(1), torch.ones(1))
+
+
+def test_unloadable_kernel_warns_once_and_falls_back(tmp_path):
+    """With no packaged library and run-time builds forbidden: one warning, and the tensor traversal."""
+    code = textwrap.dedent(
+        """
+        import warnings, torch
+        from torchrt.geometry import native
+        native._packaged = lambda: []
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            from torchrt import Scene, SceneError
+            a = Scene(); a.add_sphere([0, 0, 0], 1.0)
+            b = Scene(); b.add_sphere([0, 0, 0], 1.0)
+            hits = a.trace(torch.tensor([[0.0, 0, -3]]), torch.tensor([[0.0, 0, 1]]))
+            print(a.accel, b.accel, float(hits.t[0]))
+        print(sum("native ray kernel is unavailable" in str(w.message) for w in caught))
+        try:
+            c = Scene(accel="native"); c.add_sphere([0, 0, 0], 1.0); c.build()
+        except SceneError as exc:
+            print("refused:", "TORCHRT_NATIVE_BUILD=0" in str(exc))
+        """
+    )
+    env = {**os.environ, "TORCHRT_NATIVE_BUILD": "0", "TORCHRT_NATIVE_CACHE": str(tmp_path), "TORCHRT_ACCEL": "auto"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
+    assert out.split() == ["tensor", "tensor", "2.0", "1", "refused:", "True"]
+
+
+def test_runtime_build_into_the_cache_and_stale_libraries(tmp_path):
+    """The fallback build makes a library that loads; one built from other source is refused."""
+    want = native.source_hash()
+    target = tmp_path / f"rays-{want}.so"
+    assert native.compile_library(target, want) is None
+    lib = native._open(target, want)
+    assert not isinstance(lib, str) and lib.trt_version() == native._ABI_VERSION
+    stale = native._open(target, "0" * 16)
+    assert isinstance(stale, str) and "built from another source" in stale
+    assert "cannot open" in native._open(tmp_path / "missing.so", want) or "No such file" in native._open(
+        tmp_path / "missing.so", want
+    )

@@ -1,0 +1,14 @@
+"""Compiler flags of the native ray kernel, shared by setup.py and the run-time fallback build.
+
+No imports: setup.py executes this file in the build environment, where torchrt's dependencies
+may be missing.
+
+``-ffp-contract=off`` is part of the kernel's exactness contract (no fused multiply-add, so every
+rounding is the tensor code's); ``-ffast-math`` must never be added.
+"""
+
+SOURCE = "rays.cpp"
+COMPILE_ARGS = ["-O3", "-std=c++17", "-ffp-contract=off", "-fno-math-errno", "-fvisibility=hidden"]
+#: Tried first and dropped when the compiler refuses it (then the portable code path is built).
+NATIVE_ARCH_ARGS = ["-march=native"]
+LINK_ARGS = ["-lpthread"]

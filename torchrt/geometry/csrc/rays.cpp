@@ -1,0 +1,916 @@
+// Native ray queries for torchrt: the binned-SAH build, the collapse into wide nodes, and
+// closest-hit / any-hit traversal. Plain C ABI (loaded through ctypes), no Python or torch headers,
+// so it compiles in about a second.
+//
+// Exactness contract (tested in tests/geometry/test_native.py): every floating-point operation
+// that decides a result is the same operation, in the same order and precision, as the tensor
+// code in torchrt/geometry/{bvh,bounds,triangles,spheres,traversal}.py. The file must be built with
+// -ffp-contract=off (no fused multiply-add) and without -ffast-math; see setup.py.
+//
+//  * build_bvh replicates torchrt.geometry.bvh.build_bvh(axes="longest") node for node.
+//  * The traversal keys each candidate hit by max(t, entry distance of its leaf box) and breaks
+//    exact ties by the lower primitive id (torchrt.geometry.traversal documents why): the result
+//    is then the same for any visiting order and any node width, so wide nodes visited near-first
+//    give the bits the binary tensor traversal gives.
+//
+// References: Wald 2007 (binned SAH); Woop, Benthin, Wald 2013 (watertight triangles);
+// Williams et al. 2005 and pbrt-v4 Bounds3::IntersectP (robust slabs); Haines et al. 2019 (spheres);
+// Wald et al. 2008 and Embree's BVH8 (wide nodes from a binary tree).
+
+#include <algorithm>
+#include <atomic>
+#include <cfloat>
+#include <climits>
+#include <cmath>
+#include <condition_variable>
+#include <cstdint>
+#include <cstring>
+#include <functional>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+#include <pthread.h>
+
+#if defined(__AVX__)
+#include <immintrin.h>
+#endif
+
+#define TRT_API extern "C" __attribute__((visibility("default")))
+
+namespace {
+
+constexpr int kVersion = 2;
+constexpr double kEps32 = 1.0 / 16777216.0;  // 2^-24
+
+constexpr double gamma_d(int n) { return n * kEps32 / (1.0 - n * kEps32); }
+// torch multiplies a float32 tensor by a Python float in float32: the constant is rounded first.
+const float kG2 = static_cast<float>(gamma_d(2));
+const float kG3 = static_cast<float>(gamma_d(3));
+const float kG5 = static_cast<float>(gamma_d(5));
+const float kFarScale = static_cast<float>(1.0 + 2.0 * gamma_d(3));
+
+// torch's sum over a dimension of 3 accumulates from +0 in index order.
+inline float sum3(float a, float b, float c) {
+  float s = 0.0f;
+  s += a;
+  s += b;
+  s += c;
+  return s;
+}
+
+// ------------------------------------------------------------------------------------------------
+// Thread pool: persistent workers that sleep on a condition variable (no spinning, so torch's own
+// OpenMP threads keep the cores between queries). The calling thread takes part. One job at a
+// time; a concurrent caller runs its job inline.
+class Pool {
+ public:
+  explicit Pool(int workers) {
+    for (int i = 0; i < workers; ++i) threads_.emplace_back([this, i] { loop(i); });
+  }
+  ~Pool() {
+    {
+      std::lock_guard<std::mutex> lk(m_);
+      stop_ = true;
+    }
+    cv_work_.notify_all();
+    for (auto& t : threads_) t.join();
+  }
+  int size() const { return static_cast<int>(threads_.size()); }
+
+  // Runs fn(chunk) for chunk in [0, chunks) on `helpers` workers plus the caller.
+  void run(int64_t chunks, int helpers, const std::function<void(int64_t)>& fn) {
+    helpers = std::min(helpers, size());
+    {
+      std::lock_guard<std::mutex> lk(m_);
+      job_ = &fn;
+      chunks_ = chunks;
+      next_.store(0);
+      wanted_ = helpers;
+      running_ = helpers;
+      ++generation_;
+    }
+    cv_work_.notify_all();
+    work(fn);
+    std::unique_lock<std::mutex> lk(m_);
+    cv_done_.wait(lk, [this] { return running_ == 0; });
+    job_ = nullptr;
+  }
+
+ private:
+  void work(const std::function<void(int64_t)>& fn) {
+    for (;;) {
+      int64_t c = next_.fetch_add(1);
+      if (c >= chunks_) return;
+      fn(c);
+    }
+  }
+  void loop(int index) {
+    uint64_t seen = 0;
+    for (;;) {
+      std::unique_lock<std::mutex> lk(m_);
+      cv_work_.wait(lk, [&] { return stop_ || (generation_ != seen && index < wanted_); });
+      if (stop_) return;
+      seen = generation_;
+      const std::function<void(int64_t)>* job = job_;
+      lk.unlock();
+      work(*job);
+      lk.lock();
+      if (--running_ == 0) cv_done_.notify_all();
+    }
+  }
+
+  std::vector<std::thread> threads_;
+  std::mutex m_;
+  std::condition_variable cv_work_, cv_done_;
+  const std::function<void(int64_t)>* job_ = nullptr;
+  std::atomic<int64_t> next_{0};
+  int64_t chunks_ = 0;
+  int wanted_ = 0;
+  int running_ = 0;
+  uint64_t generation_ = 0;
+  bool stop_ = false;
+};
+
+Pool* g_pool = nullptr;
+std::mutex g_pool_mutex;  // guards g_pool creation
+std::mutex g_call_mutex;  // one pooled job at a time
+
+void after_fork_in_child() {
+  // The workers did not survive the fork: forget the pool (leaked on purpose) and start afresh.
+  g_pool = nullptr;
+  new (&g_pool_mutex) std::mutex();
+  new (&g_call_mutex) std::mutex();
+}
+
+struct ForkHook {
+  ForkHook() { pthread_atfork(nullptr, nullptr, after_fork_in_child); }
+} g_fork_hook;
+
+// Runs fn over [0, chunks) with up to `threads` threads in total; inline when threads <= 1, when
+// there is one chunk, or while another caller holds the pool.
+void parallel_for(int64_t chunks, int threads, const std::function<void(int64_t)>& fn) {
+  if (threads <= 1 || chunks <= 1) {
+    for (int64_t c = 0; c < chunks; ++c) fn(c);
+    return;
+  }
+  std::unique_lock<std::mutex> call(g_call_mutex, std::try_to_lock);
+  if (!call.owns_lock()) {
+    for (int64_t c = 0; c < chunks; ++c) fn(c);
+    return;
+  }
+  Pool* pool;
+  {
+    std::lock_guard<std::mutex> lk(g_pool_mutex);
+    if (g_pool == nullptr || g_pool->size() < threads - 1) {
+      delete g_pool;
+      g_pool = new Pool(threads - 1);
+    }
+    pool = g_pool;
+  }
+  pool->run(chunks, threads - 1, fn);
+}
+
+// ------------------------------------------------------------------------------------------------
+// Build: torchrt.geometry.bvh.build_bvh with axes="longest", operation for operation.
+
+inline float box_area(const float lo[3], const float hi[3]) {
+  float d[3];
+  for (int a = 0; a < 3; ++a) {
+    float e = hi[a] - lo[a];
+    d[a] = e < 0.0f ? 0.0f : e;  // clamp(min=0); -inf (empty) becomes 0
+  }
+  float s = d[0] * d[1];
+  s = s + d[1] * d[2];
+  s = s + d[2] * d[0];
+  return 2.0f * s;
+}
+
+struct PrimRec {
+  float lo[3], hi[3], c[3];
+  int32_t id;
+};
+
+struct OpenNode {
+  int64_t start, count, id;
+};
+
+struct BuildOut {
+  float* bounds;  // (2P-1 + 1) x 6
+  int64_t* first;
+  int64_t* count;
+};
+
+// One node of one level: bounds, the SAH split and the stable partition of recs[start:start+count]
+// from `src` into `dst`. Returns the left count, or -1 when the node becomes a leaf.
+int64_t process_node(const OpenNode& node, const PrimRec* src, PrimRec* dst, int level_bins, int leaf_size,
+                     float traversal_cost, BuildOut& out, std::vector<int64_t>& cnt_buf,
+                     std::vector<float>& box_buf, std::vector<uint8_t>& bin_of) {
+  const PrimRec* p = src + node.start;
+  const int64_t n = node.count;
+  float nlo[3] = {INFINITY, INFINITY, INFINITY}, nhi[3] = {-INFINITY, -INFINITY, -INFINITY};
+  float clo[3] = {INFINITY, INFINITY, INFINITY}, chi[3] = {-INFINITY, -INFINITY, -INFINITY};
+  for (int64_t i = 0; i < n; ++i) {
+    for (int a = 0; a < 3; ++a) {
+      nlo[a] = std::min(nlo[a], p[i].lo[a]);
+      nhi[a] = std::max(nhi[a], p[i].hi[a]);
+      clo[a] = std::min(clo[a], p[i].c[a]);
+      chi[a] = std::max(chi[a], p[i].c[a]);
+    }
+  }
+  float* b = out.bounds + node.id * 6;
+  for (int a = 0; a < 3; ++a) {
+    b[a] = nlo[a];
+    b[3 + a] = nhi[a];
+  }
+  float extent[3];
+  for (int a = 0; a < 3; ++a) extent[a] = chi[a] - clo[a];
+  int axis = 0;  // argmax, first maximum
+  if (extent[1] > extent[axis]) axis = 1;
+  if (extent[2] > extent[axis]) axis = 2;
+  const float ext = extent[axis];
+  const float c_lo = clo[axis];
+  const float scale = ext > 0.0f ? static_cast<float>(level_bins) / std::max(ext, FLT_MIN) : 0.0f;
+  const int nb = level_bins;
+  cnt_buf.assign(nb, 0);
+  box_buf.assign(static_cast<size_t>(nb) * 6, 0.0f);
+  for (int k = 0; k < nb; ++k) {
+    for (int a = 0; a < 3; ++a) {
+      box_buf[k * 6 + a] = INFINITY;
+      box_buf[k * 6 + 3 + a] = -INFINITY;
+    }
+  }
+  if (static_cast<int64_t>(bin_of.size()) < n) bin_of.resize(n);
+  for (int64_t i = 0; i < n; ++i) {
+    float v = (p[i].c[axis] - c_lo) * scale;
+    int64_t k = static_cast<int64_t>(v);  // .long() truncates
+    k = std::min<int64_t>(std::max<int64_t>(k, 0), nb - 1);
+    bin_of[i] = static_cast<uint8_t>(k);
+    cnt_buf[k] += 1;
+    float* bb = &box_buf[k * 6];
+    for (int a = 0; a < 3; ++a) {
+      bb[a] = std::min(bb[a], p[i].lo[a]);
+      bb[3 + a] = std::max(bb[3 + a], p[i].hi[a]);
+    }
+  }
+  // Sweeps: area of bins 0..i and of bins i..B-1.
+  float area_l[256], area_r[256];
+  int64_t cum_l[256];
+  {
+    float rlo[3] = {INFINITY, INFINITY, INFINITY}, rhi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    int64_t c = 0;
+    for (int k = 0; k < nb; ++k) {
+      for (int a = 0; a < 3; ++a) {
+        rlo[a] = std::min(rlo[a], box_buf[k * 6 + a]);
+        rhi[a] = std::max(rhi[a], box_buf[k * 6 + 3 + a]);
+      }
+      area_l[k] = box_area(rlo, rhi);
+      c += cnt_buf[k];
+      cum_l[k] = c;
+    }
+  }
+  {
+    float rlo[3] = {INFINITY, INFINITY, INFINITY}, rhi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (int k = nb - 1; k >= 0; --k) {
+      for (int a = 0; a < 3; ++a) {
+        rlo[a] = std::min(rlo[a], box_buf[k * 6 + a]);
+        rhi[a] = std::max(rhi[a], box_buf[k * 6 + 3 + a]);
+      }
+      area_r[k] = box_area(rlo, rhi);
+    }
+  }
+  const int64_t total = cum_l[nb - 1];
+  float best_cost = INFINITY;
+  int best_bin = 0;
+  bool first_seen = false;
+  for (int k = 0; k + 1 < nb; ++k) {
+    const int64_t nl = cum_l[k];
+    const int64_t nr = total - cum_l[k + 1] + cnt_buf[k + 1];
+    float cost = INFINITY;
+    if (nl > 0 && nr > 0) {
+      float a = static_cast<float>(nl) * area_l[k];
+      float c = static_cast<float>(nr) * area_r[k + 1];
+      cost = a + c;
+    }
+    if (!first_seen || cost < best_cost) {  // min over the row, first minimum
+      best_cost = cost;
+      best_bin = k;
+      first_seen = true;
+    }
+  }
+  const bool can_split = std::isfinite(best_cost);
+  // "better = cost < inf": an unsplittable node keeps bin 0 for everything.
+  if (!can_split) best_bin = 0;
+  const float split_cost = static_cast<float>(traversal_cost) + best_cost / std::max(box_area(nlo, nhi), FLT_MIN);
+  const bool small = n <= leaf_size;
+  const bool make_leaf = (n == 1) || (small && (!can_split || static_cast<float>(n) <= split_cost));
+  if (make_leaf) {
+    out.first[node.id] = node.start;
+    out.count[node.id] = n;
+    std::memcpy(dst + node.start, p, sizeof(PrimRec) * n);
+    return -1;
+  }
+  // Stable partition: the SAH side, or halves by position when no plane separates the centroids.
+  int64_t n_left = 0;
+  if (can_split) {
+    for (int64_t i = 0; i < n; ++i) n_left += bin_of[i] > best_bin ? 0 : 1;
+  } else {
+    n_left = n / 2;
+  }
+  PrimRec* d = dst + node.start;
+  int64_t li = 0, ri = n_left;
+  for (int64_t i = 0; i < n; ++i) {
+    const bool right = can_split ? (bin_of[i] > best_bin) : (i >= n / 2);
+    if (right) {
+      d[ri++] = p[i];
+    } else {
+      d[li++] = p[i];
+    }
+  }
+  return n_left;
+}
+
+// ------------------------------------------------------------------------------------------------
+// Wide nodes.
+
+template <int W>
+struct alignas(64) WideNode {
+  float lo[3][W];
+  float hi[3][W];
+  int32_t child[W];  // >= 0: wide node index; < 0: leaf, ~code = (first << 4) | (count - 1)
+};
+static_assert(sizeof(WideNode<4>) == 128, "BVH4 node layout");
+static_assert(sizeof(WideNode<8>) == 256, "BVH8 node layout");
+
+inline int32_t leaf_code(int64_t first, int64_t count) { return ~static_cast<int32_t>((first << 4) | (count - 1)); }
+inline void leaf_range(int32_t code, int64_t& first, int64_t& count) {
+  const uint32_t v = static_cast<uint32_t>(~code);
+  first = v >> 4;
+  count = (v & 15u) + 1;
+}
+
+template <int W>
+struct Collapser {
+  const float* bounds;
+  const int64_t* first;
+  const int64_t* count;
+  WideNode<W>* nodes;
+  int64_t used = 0;
+  int max_depth = 0;
+
+  static float area(const float* b) { return box_area(b, b + 3); }
+
+  // Makes the wide node for binary internal node `b`; returns its index.
+  int64_t make(int64_t b, int depth) {
+    max_depth = std::max(max_depth, depth);
+    int64_t kids[W];
+    int nk = 2;
+    kids[0] = first[b];
+    kids[1] = first[b] + 1;
+    while (nk < W) {
+      int pick = -1;
+      float best = -1.0f;
+      for (int i = 0; i < nk; ++i) {
+        if (count[kids[i]] == 0) {
+          float a = area(bounds + kids[i] * 6);
+          if (a > best) {
+            best = a;
+            pick = i;
+          }
+        }
+      }
+      if (pick < 0) break;
+      const int64_t c = kids[pick];
+      for (int i = nk; i > pick + 1; --i) kids[i] = kids[i - 1];
+      kids[pick] = first[c];
+      kids[pick + 1] = first[c] + 1;
+      ++nk;
+    }
+    const int64_t me = used++;
+    WideNode<W>& node = nodes[me];
+    for (int i = 0; i < W; ++i) {
+      for (int a = 0; a < 3; ++a) {
+        node.lo[a][i] = INFINITY;
+        node.hi[a][i] = -INFINITY;
+      }
+      node.child[i] = leaf_code(0, 1);
+    }
+    for (int i = 0; i < nk; ++i) {
+      const float* bb = bounds + kids[i] * 6;
+      for (int a = 0; a < 3; ++a) {
+        nodes[me].lo[a][i] = bb[a];
+        nodes[me].hi[a][i] = bb[3 + a];
+      }
+    }
+    for (int i = 0; i < nk; ++i) {
+      const int64_t c = kids[i];
+      int32_t code = count[c] > 0 ? leaf_code(first[c], count[c]) : static_cast<int32_t>(make(c, depth + 1));
+      nodes[me].child[i] = code;  // `nodes` may not move: it is sized for the worst case
+    }
+    return me;
+  }
+};
+
+// ------------------------------------------------------------------------------------------------
+// Traversal.
+
+struct RayC {
+  float o[3], d[3], inv[3];
+  float sx, sy, sz;
+  int kx, ky, kz;
+  float tmin, tmax;
+  int near_sel[3];  // 0: the lo plane is the near one (inv >= 0), 1: hi
+};
+
+inline void setup_ray(RayC& r, const float* o, const float* d, float tmin, float tmax) {
+  for (int a = 0; a < 3; ++a) {
+    r.o[a] = o[a];
+    r.d[a] = d[a];
+    float inv = 1.0f / d[a];
+    inv = std::min(std::max(inv, -FLT_MAX), FLT_MAX);  // safe_reciprocal
+    r.inv[a] = inv;
+    r.near_sel[a] = inv >= 0.0f ? 0 : 1;
+  }
+  const float ax = std::fabs(d[0]), ay = std::fabs(d[1]), az = std::fabs(d[2]);
+  int kz = 0;  // argmax |d|, first maximum
+  if (ay > ax) kz = 1;
+  if (az > (kz == 0 ? ax : ay)) kz = 2;
+  r.kz = kz;
+  r.kx = (kz + 1) % 3;
+  r.ky = (r.kx + 1) % 3;
+  const float dz = d[kz];
+  r.sz = 1.0f / dz;
+  r.sx = -d[r.kx] * r.sz;
+  r.sy = -d[r.ky] * r.sz;
+  r.tmin = tmin;
+  r.tmax = tmax;
+}
+
+// Watertight test (torchrt.geometry.triangles.intersect_triangles) against the open (tmin, tmax).
+inline bool hit_triangle(const RayC& r, const float* v, float& t_out, float& b1_out, float& b2_out) {
+  float x[3], y[3], z[3];
+  for (int i = 0; i < 3; ++i) {
+    const float a0 = v[3 * i + 0] - r.o[0];
+    const float a1 = v[3 * i + 1] - r.o[1];
+    const float a2 = v[3 * i + 2] - r.o[2];
+    const float a[3] = {a0, a1, a2};
+    // The shear rows hold one 1 (or Sz), one S and one zero; torch's sum from +0 makes -0 into +0.
+    x[i] = (a[r.kx] + a[r.kz] * r.sx) + 0.0f;
+    y[i] = (a[r.ky] + a[r.kz] * r.sy) + 0.0f;
+    z[i] = a[r.kz] * r.sz + 0.0f;
+  }
+  const double X0 = x[0], Y0 = y[0], X1 = x[1], Y1 = y[1], X2 = x[2], Y2 = y[2];
+  const double e0 = X1 * Y2 - Y1 * X2;
+  const double e1 = X2 * Y0 - Y2 * X0;
+  const double e2 = X0 * Y1 - Y0 * X1;
+  if ((e0 < 0 || e1 < 0 || e2 < 0) && (e0 > 0 || e1 > 0 || e2 > 0)) return false;
+  const double det = e0 + e1 + e2;
+  if (det == 0) return false;
+  const double t_scaled = e0 * static_cast<double>(z[0]) + e1 * static_cast<double>(z[1]) + e2 * static_cast<double>(z[2]);
+  const double inv_det = 1.0 / det;
+  const float t = static_cast<float>(t_scaled * inv_det);
+  if (!(t > r.tmin && t < r.tmax)) return false;
+  const float max_zt = std::max(std::max(std::fabs(z[0]), std::fabs(z[1])), std::fabs(z[2]));
+  const float max_xt = std::max(std::max(std::fabs(x[0]), std::fabs(x[1])), std::fabs(x[2]));
+  const float max_yt = std::max(std::max(std::fabs(y[0]), std::fabs(y[1])), std::fabs(y[2]));
+  const float delta_z = kG3 * max_zt;
+  const float delta_x = kG5 * (max_xt + max_zt);
+  const float delta_y = kG5 * (max_yt + max_zt);
+  const float delta_e = 2.0f * (kG2 * max_xt * max_yt + delta_y * max_xt + delta_x * max_yt);
+  const float max_e = static_cast<float>(std::max(std::max(std::fabs(e0), std::fabs(e1)), std::fabs(e2)));
+  const float delta_t =
+      3.0f * (kG3 * max_e * max_zt + delta_e * max_zt + delta_z * max_e) * static_cast<float>(std::fabs(inv_det));
+  if (!(t > delta_t)) return false;
+  t_out = t;
+  b1_out = static_cast<float>(e1 * inv_det);
+  b2_out = static_cast<float>(e2 * inv_det);
+  return true;
+}
+
+// torchrt.geometry.spheres.intersect_spheres against the open (tmin, tmax).
+inline bool hit_sphere(const RayC& r, const float* s, float& t_out) {
+  const float f0 = r.o[0] - s[0], f1 = r.o[1] - s[1], f2 = r.o[2] - s[2];
+  const float radius = s[3];
+  const float a = sum3(r.d[0] * r.d[0], r.d[1] * r.d[1], r.d[2] * r.d[2]);
+  const float beta = sum3(f0 * r.d[0], f1 * r.d[1], f2 * r.d[2]);
+  const float safe_a = a > 0.0f ? a : 1.0f;
+  const float q_ = beta / safe_a;
+  const float c0 = f0 - q_ * r.d[0], c1 = f1 - q_ * r.d[1], c2 = f2 - q_ * r.d[2];
+  const float r2 = radius * radius;
+  const float disc = safe_a * (r2 - sum3(c0 * c0, c1 * c1, c2 * c2));
+  const float c = sum3(f0 * f0, f1 * f1, f2 * f2) - r2;
+  const float root = std::sqrt(disc < 0.0f ? 0.0f : disc);
+  const float q = -(beta + std::copysign(root, beta));
+  const float ta = q == 0.0f ? 0.0f : c / q;
+  const float tb = q / safe_a;
+  const float t0 = std::min(ta, tb), t1 = std::max(ta, tb);
+  const bool ok = disc >= 0.0f && a > 0.0f;
+  if (!ok) return false;
+  if (t0 > r.tmin && t0 < r.tmax) {
+    t_out = t0;
+    return true;
+  }
+  if (t1 > r.tmin && t1 < r.tmax) {
+    t_out = t1;
+    return true;
+  }
+  return false;
+}
+
+const float kZero3[3] = {0.0f, 0.0f, 0.0f};
+const float kOne3[3] = {1.0f, 1.0f, 1.0f};
+
+struct Scene {
+  const void* nodes;
+  int width;
+  int32_t root;  // root code; a leaf code when the binary root is a leaf
+  const float* root_box;
+  const float* prims;   // (P,9) leaf order
+  const int64_t* kind;  // (P,) 0 triangle, 1 sphere
+  const int64_t* ids;   // (P,) scene primitive id
+  bool has_spheres;
+  int stack_size;
+};
+
+// Slab test (torchrt.geometry.bounds.slab_test) of one box: entry distance, or +inf when missed.
+inline float slab_near(const RayC& r, const float* lo, const float* hi, float far_limit, bool& hit) {
+  float nr = -INFINITY, fr = INFINITY;
+  for (int a = 0; a < 3; ++a) {
+    const float t0 = (lo[a] - r.o[a]) * r.inv[a];
+    const float t1 = (hi[a] - r.o[a]) * r.inv[a];
+    nr = std::max(nr, std::min(t0, t1));
+    fr = std::min(fr, std::max(t0, t1));
+  }
+  fr = fr * kFarScale;
+  nr = std::max(nr, r.tmin);
+  fr = std::min(fr, far_limit);
+  hit = nr <= fr;
+  return nr;
+}
+
+template <int W>
+inline int test_children(const WideNode<W>& node, const RayC& r, float far_limit, float near_out[W]) {
+  int mask = 0;
+  float tn[3][W], tf[3][W];
+  for (int a = 0; a < 3; ++a) {
+    const float* np = r.near_sel[a] ? node.hi[a] : node.lo[a];
+    const float* fp = r.near_sel[a] ? node.lo[a] : node.hi[a];
+    const float oa = r.o[a], ia = r.inv[a];
+    for (int i = 0; i < W; ++i) {
+      tn[a][i] = (np[i] - oa) * ia;
+      tf[a][i] = (fp[i] - oa) * ia;
+    }
+  }
+  for (int i = 0; i < W; ++i) {
+    float nr = std::max(std::max(tn[0][i], tn[1][i]), tn[2][i]);
+    float fr = std::min(std::min(tf[0][i], tf[1][i]), tf[2][i]) * kFarScale;
+    nr = std::max(nr, r.tmin);
+    fr = std::min(fr, far_limit);
+    near_out[i] = nr;
+    mask |= (nr <= fr) ? (1 << i) : 0;
+  }
+  return mask;
+}
+
+#if defined(__AVX__)
+// The same slab arithmetic as above, eight children at once (sub, then mul: no FMA).
+template <>
+inline int test_children<8>(const WideNode<8>& node, const RayC& r, float far_limit, float near_out[8]) {
+  __m256 nr = _mm256_set1_ps(r.tmin);
+  __m256 fr = _mm256_set1_ps(INFINITY);
+  for (int a = 0; a < 3; ++a) {
+    const float* np = r.near_sel[a] ? node.hi[a] : node.lo[a];
+    const float* fp = r.near_sel[a] ? node.lo[a] : node.hi[a];
+    const __m256 o = _mm256_set1_ps(r.o[a]);
+    const __m256 inv = _mm256_set1_ps(r.inv[a]);
+    const __m256 tn = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(np), o), inv);
+    const __m256 tf = _mm256_mul_ps(_mm256_sub_ps(_mm256_loadu_ps(fp), o), inv);
+    nr = _mm256_max_ps(nr, tn);
+    fr = _mm256_min_ps(fr, tf);
+  }
+  fr = _mm256_min_ps(_mm256_mul_ps(fr, _mm256_set1_ps(kFarScale)), _mm256_set1_ps(far_limit));
+  _mm256_storeu_ps(near_out, nr);
+  return _mm256_movemask_ps(_mm256_cmp_ps(nr, fr, _CMP_LE_OQ));
+}
+#endif
+#if defined(__SSE__)
+template <>
+inline int test_children<4>(const WideNode<4>& node, const RayC& r, float far_limit, float near_out[4]) {
+  __m128 nr = _mm_set1_ps(r.tmin);
+  __m128 fr = _mm_set1_ps(INFINITY);
+  for (int a = 0; a < 3; ++a) {
+    const float* np = r.near_sel[a] ? node.hi[a] : node.lo[a];
+    const float* fp = r.near_sel[a] ? node.lo[a] : node.hi[a];
+    const __m128 o = _mm_set1_ps(r.o[a]);
+    const __m128 inv = _mm_set1_ps(r.inv[a]);
+    nr = _mm_max_ps(nr, _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(np), o), inv));
+    fr = _mm_min_ps(fr, _mm_mul_ps(_mm_sub_ps(_mm_loadu_ps(fp), o), inv));
+  }
+  fr = _mm_min_ps(_mm_mul_ps(fr, _mm_set1_ps(kFarScale)), _mm_set1_ps(far_limit));
+  _mm_storeu_ps(near_out, nr);
+  return _mm_movemask_ps(_mm_cmple_ps(nr, fr));
+}
+#endif
+
+template <int W>
+inline void prefetch_node(const WideNode<W>* n) {
+  const char* p = reinterpret_cast<const char*>(n);
+  for (size_t off = 0; off < sizeof(WideNode<W>); off += 64) __builtin_prefetch(p + off);
+}
+
+struct Best {
+  float t, k, u, v;
+  int64_t id;
+};
+
+// Tests the primitives of one leaf; for any-hit returns true at the first hit.
+template <bool ANY, bool SPHERES>
+inline bool test_leaf(const Scene& s, const RayC& r, int32_t code, float leaf_near, Best& best) {
+  int64_t first, count;
+  leaf_range(code, first, count);
+  for (int64_t j = first; j < first + count; ++j) {
+    const float* pr = s.prims + j * 9;
+    float t, b1 = 0.0f, b2 = 0.0f;
+    bool hit;
+    const bool sphere = SPHERES && s.kind[j] == 1;
+    if (sphere) {
+      hit = hit_sphere(r, pr, t);
+    } else {
+      hit = hit_triangle(r, pr, t, b1, b2);
+    }
+    if (!hit) continue;
+    if (ANY) return true;
+    const float k = std::max(t, leaf_near);
+    if (k > best.k) continue;
+    const int64_t id = s.ids[j];
+    if (k < best.k || id < best.id) {
+      best.t = t;
+      best.k = k;
+      best.id = id;
+      best.u = b1;
+      best.v = b2;
+    }
+  }
+  return false;
+}
+
+// A ray with a non-finite origin or direction, or a zero direction, misses (Scene._prepare).
+inline bool valid_ray(const float* o, const float* d) {
+  bool finite = true;
+  for (int a = 0; a < 3; ++a) finite = finite && std::isfinite(o[a]) && std::isfinite(d[a]);
+  return finite && (d[0] != 0.0f || d[1] != 0.0f || d[2] != 0.0f);
+}
+
+struct Rays {
+  const float* O;
+  const float* D;
+  const float* TMIN;
+  const float* TMAX;
+  int64_t tmin_stride, tmax_stride;  // 1, or 0 for one value shared by every ray
+};
+
+template <int W, bool ANY, bool SPHERES>
+void trace_range(const Scene& s, const Rays& rays, int64_t begin, int64_t end, float* out_t, int64_t* out_id,
+                 float* out_uv, uint8_t* out_occ) {
+  const WideNode<W>* nodes = static_cast<const WideNode<W>*>(s.nodes);
+  // Separate code and distance stacks: 4-byte stores and loads (no store-forwarding stalls).
+  std::vector<int32_t> code_buf(static_cast<size_t>(s.stack_size));
+  std::vector<float> near_buf(static_cast<size_t>(s.stack_size));
+  int32_t* st_code = code_buf.data();
+  float* st_near = near_buf.data();
+  for (int64_t i = begin; i < end; ++i) {
+    const float* o = rays.O + 3 * i;
+    const float* d = rays.D + 3 * i;
+    const bool valid = valid_ray(o, d);
+    RayC r;
+    setup_ray(r, valid ? o : kZero3, valid ? d : kOne3, rays.TMIN[i * rays.tmin_stride],
+              valid ? rays.TMAX[i * rays.tmax_stride] : -1.0f);
+    Best best{INFINITY, r.tmax, 0.0f, 0.0f, INT64_MAX};
+    bool occluded = false;
+    if (r.tmax > r.tmin) {
+      if (s.root < 0) {
+        bool unused;
+        const float nr = slab_near(r, s.root_box, s.root_box + 3, r.tmax, unused);
+        occluded = test_leaf<ANY, SPHERES>(s, r, s.root, nr, best);
+      } else {
+        int sp = 0;
+        int32_t cur = s.root;
+        float cur_near = -INFINITY;
+        for (;;) {
+          if (cur >= 0) {
+            const WideNode<W>& node = nodes[cur];
+            float nr[W];
+            int mask = test_children<W>(node, r, best.k, nr);
+            if (mask != 0) {
+              int c = __builtin_ctz(mask);
+              mask &= mask - 1;
+              if (mask == 0) {  // one child hit: go straight down
+                cur = node.child[c];
+                cur_near = nr[c];
+                if (cur >= 0) prefetch_node(nodes + cur);
+                continue;
+              }
+              // Several: push them all sorted (farthest deepest), then take the nearest off the top.
+              const int base = sp;
+              for (;;) {
+                const int32_t code = node.child[c];
+                const float dist = nr[c];
+                if (code >= 0) prefetch_node(nodes + code);
+                int j = sp++;
+                if (!ANY) {
+                  while (j > base && st_near[j - 1] < dist) {
+                    st_near[j] = st_near[j - 1];
+                    st_code[j] = st_code[j - 1];
+                    --j;
+                  }
+                }
+                st_near[j] = dist;
+                st_code[j] = code;
+                if (mask == 0) break;
+                c = __builtin_ctz(mask);
+                mask &= mask - 1;
+              }
+              --sp;
+              cur = st_code[sp];
+              cur_near = st_near[sp];
+              continue;
+            }
+          } else if (test_leaf<ANY, SPHERES>(s, r, cur, cur_near, best)) {
+            occluded = true;
+            break;
+          }
+          // Pop the next entry that can still hold the closest hit.
+          bool found = false;
+          while (sp > 0) {
+            --sp;
+            if (!ANY && st_near[sp] > best.k) continue;
+            cur = st_code[sp];
+            cur_near = st_near[sp];
+            found = true;
+            break;
+          }
+          if (!found) break;
+        }
+      }
+    }
+    if (ANY) {
+      out_occ[i] = occluded ? 1 : 0;
+    } else {
+      const bool hit = best.id != INT64_MAX;
+      out_t[i] = hit ? best.t : INFINITY;
+      out_id[i] = hit ? best.id : -1;
+      out_uv[2 * i] = hit ? best.u : 0.0f;
+      out_uv[2 * i + 1] = hit ? best.v : 0.0f;
+    }
+  }
+}
+
+template <bool ANY, bool SPHERES>
+void dispatch_width(const Scene& s, const Rays& rays, int64_t b, int64_t e, float* t, int64_t* id, float* uv,
+                    uint8_t* occ) {
+  if (s.width == 8) {
+    trace_range<8, ANY, SPHERES>(s, rays, b, e, t, id, uv, occ);
+  } else {
+    trace_range<4, ANY, SPHERES>(s, rays, b, e, t, id, uv, occ);
+  }
+}
+
+}  // namespace
+
+// ------------------------------------------------------------------------------------------------
+// C ABI.
+
+#ifndef TRT_SOURCE_HASH
+#define TRT_SOURCE_HASH "unknown"
+#endif
+
+TRT_API int trt_version() { return kVersion; }
+
+// The hash of the source and flags this library was built from (torchrt.geometry.native.source_hash).
+TRT_API const char* trt_source_hash() { return TRT_SOURCE_HASH; }
+
+// Builds the binary BVH over P primitive boxes exactly as build_bvh(axes="longest") does.
+// Outputs: bounds ((2P-1)+1) x 6, first and count (2P-1), order (P), depth. Returns the node count.
+TRT_API int64_t trt_build_bvh(const float* lo, const float* hi, int64_t P, int leaf_size, int bins,
+                              float traversal_cost, float* out_bounds, int64_t* out_first, int64_t* out_count,
+                              int64_t* out_order, int64_t* out_depth, int threads) {
+  if (P <= 0) return 0;
+  std::vector<PrimRec> a(P), b(P);
+  for (int64_t i = 0; i < P; ++i) {
+    for (int k = 0; k < 3; ++k) {
+      a[i].lo[k] = lo[3 * i + k];
+      a[i].hi[k] = hi[3 * i + k];
+      a[i].c[k] = 0.5f * (lo[3 * i + k] + hi[3 * i + k]);
+    }
+    a[i].id = static_cast<int32_t>(i);
+  }
+  const int64_t max_nodes = 2 * P - 1;
+  for (int64_t i = 0; i < max_nodes; ++i) {
+    out_first[i] = 0;
+    out_count[i] = 0;
+  }
+  BuildOut out{out_bounds, out_first, out_count};
+  std::vector<OpenNode> level{{0, P, 0}}, next_level;
+  int64_t next_id = 1;
+  int64_t depth = 0;
+  PrimRec* src = a.data();
+  PrimRec* dst = b.data();
+  while (!level.empty()) {
+    ++depth;
+    const int64_t k = static_cast<int64_t>(level.size());
+    int64_t total = 0;
+    for (const auto& nd : level) total += nd.count;
+    const int64_t avg = (total + k - 1) / k;
+    const int level_bins = static_cast<int>(std::min<int64_t>(bins, std::max<int64_t>(4, 2 * avg)));
+    std::vector<int64_t> n_left(k);
+    // Nodes are independent; large levels are split over threads in contiguous blocks.
+    const int64_t blocks = std::min<int64_t>(k, std::max(1, threads) * 8);
+    std::function<void(int64_t)> fn = [&](int64_t blk) {
+      std::vector<int64_t> cnt_buf;
+      std::vector<float> box_buf;
+      std::vector<uint8_t> bin_of;
+      const int64_t s0 = blk * k / blocks, s1 = (blk + 1) * k / blocks;
+      for (int64_t j = s0; j < s1; ++j) {
+        n_left[j] = process_node(level[j], src, dst, level_bins, leaf_size, traversal_cost, out, cnt_buf, box_buf,
+                                 bin_of);
+      }
+    };
+    parallel_for(blocks, total > 4096 ? threads : 1, fn);
+    next_level.clear();
+    for (int64_t j = 0; j < k; ++j) {
+      if (n_left[j] < 0) continue;
+      const OpenNode& nd = level[j];
+      const int64_t child = next_id;
+      next_id += 2;
+      out_first[nd.id] = child;
+      out_count[nd.id] = 0;
+      next_level.push_back({nd.start, n_left[j], child});
+      next_level.push_back({nd.start + n_left[j], nd.count - n_left[j], child + 1});
+    }
+    // Leaves were copied into dst too, so dst now holds every primitive in its current place.
+    std::swap(src, dst);
+    level.swap(next_level);
+  }
+  for (int64_t i = 0; i < P; ++i) out_order[i] = src[i].id;
+  // The trailing empty box pads the last child gather of the tensor traversal.
+  float* pad = out_bounds + next_id * 6;
+  for (int k = 0; k < 3; ++k) {
+    pad[k] = INFINITY;
+    pad[3 + k] = -INFINITY;
+  }
+  *out_depth = depth;
+  return next_id;
+}
+
+// Collapses a binary BVH (internal root) into width-4 or width-8 nodes; `out_nodes` holds room
+// for max(M/2, 1) nodes of 128 (W=4) or 256 (W=8) bytes. Returns the node count, and the wide
+// depth through `out_depth`. Returns -1 when a leaf would not fit the 28-bit slot encoding.
+TRT_API int64_t trt_collapse(const float* bounds, const int64_t* first, const int64_t* count, int64_t M, int width,
+                             void* out_nodes, int64_t* out_depth) {
+  if (M <= 1 || count[0] > 0) {  // a leaf root, or an empty tree
+    *out_depth = 0;
+    return 0;
+  }
+  for (int64_t i = 0; i < M; ++i) {
+    if (count[i] > 0 && (first[i] + count[i] > (int64_t(1) << 27) || count[i] > 16)) return -1;
+  }
+  if (width == 8) {
+    Collapser<8> c{bounds, first, count, static_cast<WideNode<8>*>(out_nodes)};
+    c.make(0, 1);
+    *out_depth = c.max_depth;
+    return c.used;
+  }
+  Collapser<4> c{bounds, first, count, static_cast<WideNode<4>*>(out_nodes)};
+  c.make(0, 1);
+  *out_depth = c.max_depth;
+  return c.used;
+}
+
+// Closest hit (any_hit == 0: t, prim id, uv) or occlusion (any_hit == 1: occ) of N rays; t_min and
+// t_max hold N values, or one (stride 0) shared by every ray.
+TRT_API void trt_trace(const void* nodes, int width, int32_t root, const float* root_box, const float* prims,
+                       const int64_t* kind, const int64_t* ids, int has_spheres, int stack_size, const float* O,
+                       const float* D, const float* TMIN, int64_t tmin_stride, const float* TMAX, int64_t tmax_stride,
+                       int64_t N, int any_hit, float* out_t, int64_t* out_id, float* out_uv, uint8_t* out_occ,
+                       int threads) {
+  if (N <= 0) return;
+  Scene s{nodes, width, root, root_box, prims, kind, ids, has_spheres != 0, stack_size};
+  Rays rays{O, D, TMIN, TMAX, tmin_stride, tmax_stride};
+  const int64_t chunk = 256;
+  const int64_t chunks = (N + chunk - 1) / chunk;
+  std::function<void(int64_t)> fn = [&](int64_t c) {
+    const int64_t b = c * chunk, e = std::min(N, b + chunk);
+    if (any_hit) {
+      if (s.has_spheres) {
+        dispatch_width<true, true>(s, rays, b, e, out_t, out_id, out_uv, out_occ);
+      } else {
+        dispatch_width<true, false>(s, rays, b, e, out_t, out_id, out_uv, out_occ);
+      }
+    } else if (s.has_spheres) {
+      dispatch_width<false, true>(s, rays, b, e, out_t, out_id, out_uv, out_occ);
+    } else {
+      dispatch_width<false, false>(s, rays, b, e, out_t, out_id, out_uv, out_occ);
+    }
+  };
+  parallel_for(chunks, N >= 2 * chunk ? threads : 1, fn);
+}

@@ -323,3 +323,22 @@ def test_runtime_build_into_the_cache_and_stale_libraries(tmp_path):
     assert "cannot open" in native._open(tmp_path / "missing.so", want) or "No such file" in native._open(
         tmp_path / "missing.so", want
     )
+
+
+@pytest.mark.parametrize("width", [4, 8])
+def test_rays_in_flight_do_not_change_results(gen, width):
+    """Interleaving 4 or 8 rays per thread (chosen for large trees) gives the one-at-a-time bits."""
+    scene = _soup(gen, n_tri=300, n_sph=6)
+    data = scene.traversal_data
+    o = torch.randn(3000, 3, generator=gen) * 3
+    d = torch.rand(3000, 3, generator=gen) * 4 - 2 - o
+    d[::97] = 0.0  # invalid rays mixed in
+    t_min, t_max = torch.rand(3000, generator=gen) * 0.2, torch.rand(3000, generator=gen) * 6
+    results = []
+    for interleave in (1, 4, 8):
+        acc = native.NativeAccel(scene.bvh, data.prims, data.kind, data.prim_id, width=width, interleave=interleave)
+        results.append((*acc.closest(o, d, t_min, t_max), acc.occluded(o, d, t_min, t_max)))
+    for other in results[1:]:
+        assert all(torch.equal(a, b) for a, b in zip(results[0], other, strict=True))
+    with pytest.raises(ValueError, match="interleave"):
+        native.NativeAccel(scene.bvh, data.prims, data.kind, data.prim_id, interleave=3)

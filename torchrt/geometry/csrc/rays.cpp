@@ -40,7 +40,7 @@
 
 namespace {
 
-constexpr int kVersion = 2;
+constexpr int kVersion = 3;
 constexpr double kEps32 = 1.0 / 16777216.0;  // 2^-24
 
 constexpr double gamma_d(int n) { return n * kEps32 / (1.0 - n * kEps32); }
@@ -448,24 +448,24 @@ inline void setup_ray(RayC& r, const float* o, const float* d, float tmin, float
 
 // Watertight test (torchrt.geometry.triangles.intersect_triangles) against the open (tmin, tmax).
 inline bool hit_triangle(const RayC& r, const float* v, float& t_out, float& b1_out, float& b2_out) {
-  float x[3], y[3], z[3];
+  float x[3], y[3], az[3];
   for (int i = 0; i < 3; ++i) {
-    const float a0 = v[3 * i + 0] - r.o[0];
-    const float a1 = v[3 * i + 1] - r.o[1];
-    const float a2 = v[3 * i + 2] - r.o[2];
-    const float a[3] = {a0, a1, a2};
+    const float a[3] = {v[3 * i + 0] - r.o[0], v[3 * i + 1] - r.o[1], v[3 * i + 2] - r.o[2]};
     // The shear rows hold one 1 (or Sz), one S and one zero; torch's sum from +0 makes -0 into +0.
     x[i] = (a[r.kx] + a[r.kz] * r.sx) + 0.0f;
     y[i] = (a[r.ky] + a[r.kz] * r.sy) + 0.0f;
-    z[i] = a[r.kz] * r.sz + 0.0f;
+    az[i] = a[r.kz];
   }
   const double X0 = x[0], Y0 = y[0], X1 = x[1], Y1 = y[1], X2 = x[2], Y2 = y[2];
   const double e0 = X1 * Y2 - Y1 * X2;
   const double e1 = X2 * Y0 - Y2 * X0;
   const double e2 = X0 * Y1 - Y0 * X1;
-  if ((e0 < 0 || e1 < 0 || e2 < 0) && (e0 > 0 || e1 > 0 || e2 > 0)) return false;
+  // Non-short-circuit operators: one well-predicted branch instead of six.
+  const bool neg = (e0 < 0) | (e1 < 0) | (e2 < 0);
+  const bool pos = (e0 > 0) | (e1 > 0) | (e2 > 0);
   const double det = e0 + e1 + e2;
-  if (det == 0) return false;
+  if ((neg & pos) | (det == 0)) return false;
+  const float z[3] = {az[0] * r.sz + 0.0f, az[1] * r.sz + 0.0f, az[2] * r.sz + 0.0f};
   const double t_scaled = e0 * static_cast<double>(z[0]) + e1 * static_cast<double>(z[1]) + e2 * static_cast<double>(z[2]);
   const double inv_det = 1.0 / det;
   const float t = static_cast<float>(t_scaled * inv_det);
@@ -530,6 +530,7 @@ struct Scene {
   const int64_t* ids;   // (P,) scene primitive id
   bool has_spheres;
   int stack_size;
+  int interleave;  // rays in flight per thread: 1 (one after another), 4 or 8
 };
 
 // Slab test (torchrt.geometry.bounds.slab_test) of one box: entry distance, or +inf when missed.
@@ -710,6 +711,19 @@ void trace_range(const Scene& s, const Rays& rays, int64_t begin, int64_t end, f
                 if (cur >= 0) prefetch_node(nodes + cur);
                 continue;
               }
+              const int c2 = __builtin_ctz(mask);
+              if ((mask & (mask - 1)) == 0) {  // two: push the farther (selects, not branches), enter the nearer
+                const bool second_first = !ANY && nr[c2] < nr[c];
+                const int n_c = second_first ? c2 : c, f_c = second_first ? c : c2;
+                st_code[sp] = node.child[f_c];
+                st_near[sp] = nr[f_c];
+                ++sp;
+                if (node.child[f_c] >= 0) prefetch_node(nodes + node.child[f_c]);
+                cur = node.child[n_c];
+                cur_near = nr[n_c];
+                if (cur >= 0) prefetch_node(nodes + cur);
+                continue;
+              }
               // Several: push them all sorted (farthest deepest), then take the nearest off the top.
               const int base = sp;
               for (;;) {
@@ -765,11 +779,173 @@ void trace_range(const Scene& s, const Rays& rays, int64_t begin, int64_t end, f
   }
 }
 
+// Several rays in flight per thread (memory-level parallelism): each step visits one node or leaf
+// of one ray and prefetches that ray's next node, then moves to the next ray, so the loads of K
+// rays overlap instead of waiting one after another. Results are per ray, so identical to
+// trace_range's.
+template <int W, bool ANY, bool SPHERES, int K>
+void trace_interleaved(const Scene& s, const Rays& rays, int64_t begin, int64_t end, float* out_t, int64_t* out_id,
+                       float* out_uv, uint8_t* out_occ) {
+  const WideNode<W>* nodes = static_cast<const WideNode<W>*>(s.nodes);
+  struct Lane {
+    RayC r;
+    Best best;
+    int32_t cur;
+    float cur_near;
+    int sp;
+    int64_t ray;
+    bool occluded;
+  };
+  const int ss = s.stack_size;
+  std::vector<int32_t> code_buf(static_cast<size_t>(K) * ss);
+  std::vector<float> near_buf(static_cast<size_t>(K) * ss);
+  Lane lanes[K];
+  bool active[K];
+  int64_t next = begin;
+  auto finish = [&](const Lane& L) {
+    const int64_t i = L.ray;
+    if (ANY) {
+      out_occ[i] = L.occluded ? 1 : 0;
+    } else {
+      const bool hit = L.best.id != INT64_MAX;
+      out_t[i] = hit ? L.best.t : INFINITY;
+      out_id[i] = hit ? L.best.id : -1;
+      out_uv[2 * i] = hit ? L.best.u : 0.0f;
+      out_uv[2 * i + 1] = hit ? L.best.v : 0.0f;
+    }
+  };
+  auto prefetch_cur = [&](int32_t code) {
+    if (code >= 0) {
+      prefetch_node(nodes + code);
+    } else {
+      int64_t first, count;
+      leaf_range(code, first, count);
+      __builtin_prefetch(s.prims + first * 9);
+      __builtin_prefetch(s.prims + first * 9 + 16);
+    }
+  };
+  // Starts the next ray that needs a traversal in lane L; false when none is left.
+  auto start = [&](Lane& L) -> bool {
+    while (next < end) {
+      const int64_t i = next++;
+      const float* o = rays.O + 3 * i;
+      const float* d = rays.D + 3 * i;
+      const bool valid = valid_ray(o, d);
+      setup_ray(L.r, valid ? o : kZero3, valid ? d : kOne3, rays.TMIN[i * rays.tmin_stride],
+                valid ? rays.TMAX[i * rays.tmax_stride] : -1.0f);
+      L.best = Best{INFINITY, L.r.tmax, 0.0f, 0.0f, INT64_MAX};
+      L.occluded = false;
+      L.ray = i;
+      if (!(L.r.tmax > L.r.tmin)) {
+        finish(L);
+        continue;
+      }
+      if (s.root < 0) {
+        bool unused;
+        const float nr = slab_near(L.r, s.root_box, s.root_box + 3, L.r.tmax, unused);
+        L.occluded = test_leaf<ANY, SPHERES>(s, L.r, s.root, nr, L.best);
+        finish(L);
+        continue;
+      }
+      L.cur = s.root;
+      L.cur_near = -INFINITY;
+      L.sp = 0;
+      return true;
+    }
+    return false;
+  };
+  int live = 0;
+  for (int k = 0; k < K; ++k) {
+    active[k] = start(lanes[k]);
+    live += active[k] ? 1 : 0;
+  }
+  while (live > 0) {
+    for (int k = 0; k < K; ++k) {
+      if (!active[k]) continue;
+      Lane& L = lanes[k];
+      int32_t* st_code = code_buf.data() + static_cast<size_t>(k) * ss;
+      float* st_near = near_buf.data() + static_cast<size_t>(k) * ss;
+      bool done = false;
+      bool popped = false;
+      if (L.cur >= 0) {
+        const WideNode<W>& node = nodes[L.cur];
+        float nr[W];
+        int mask = test_children<W>(node, L.r, L.best.k, nr);
+        if (mask != 0) {
+          int c = __builtin_ctz(mask);
+          mask &= mask - 1;
+          if (mask == 0) {
+            L.cur = node.child[c];
+            L.cur_near = nr[c];
+          } else {
+            const int base = L.sp;
+            for (;;) {
+              const int32_t code = node.child[c];
+              const float dist = nr[c];
+              int j = L.sp++;
+              if (!ANY) {
+                while (j > base && st_near[j - 1] < dist) {
+                  st_near[j] = st_near[j - 1];
+                  st_code[j] = st_code[j - 1];
+                  --j;
+                }
+              }
+              st_near[j] = dist;
+              st_code[j] = code;
+              if (mask == 0) break;
+              c = __builtin_ctz(mask);
+              mask &= mask - 1;
+            }
+            --L.sp;
+            L.cur = st_code[L.sp];
+            L.cur_near = st_near[L.sp];
+            if (L.sp > base) prefetch_cur(st_code[L.sp - 1]);
+          }
+          prefetch_cur(L.cur);
+          continue;
+        }
+        popped = true;
+      } else {
+        if (test_leaf<ANY, SPHERES>(s, L.r, L.cur, L.cur_near, L.best)) {
+          L.occluded = true;
+          done = true;
+        }
+        popped = !done;
+      }
+      if (popped) {
+        done = true;
+        while (L.sp > 0) {
+          --L.sp;
+          if (!ANY && st_near[L.sp] > L.best.k) continue;
+          L.cur = st_code[L.sp];
+          L.cur_near = st_near[L.sp];
+          prefetch_cur(L.cur);
+          done = false;
+          break;
+        }
+      }
+      if (done) {
+        finish(L);
+        active[k] = start(L);
+        if (!active[k]) --live;
+      }
+    }
+  }
+}
+
 template <bool ANY, bool SPHERES>
 void dispatch_width(const Scene& s, const Rays& rays, int64_t b, int64_t e, float* t, int64_t* id, float* uv,
                     uint8_t* occ) {
   if (s.width == 8) {
-    trace_range<8, ANY, SPHERES>(s, rays, b, e, t, id, uv, occ);
+    if (s.interleave >= 8) {
+      trace_interleaved<8, ANY, SPHERES, 8>(s, rays, b, e, t, id, uv, occ);
+    } else if (s.interleave >= 4) {
+      trace_interleaved<8, ANY, SPHERES, 4>(s, rays, b, e, t, id, uv, occ);
+    } else {
+      trace_range<8, ANY, SPHERES>(s, rays, b, e, t, id, uv, occ);
+    }
+  } else if (s.interleave >= 4) {
+    trace_interleaved<4, ANY, SPHERES, 8>(s, rays, b, e, t, id, uv, occ);
   } else {
     trace_range<4, ANY, SPHERES>(s, rays, b, e, t, id, uv, occ);
   }
@@ -887,14 +1063,15 @@ TRT_API int64_t trt_collapse(const float* bounds, const int64_t* first, const in
 }
 
 // Closest hit (any_hit == 0: t, prim id, uv) or occlusion (any_hit == 1: occ) of N rays; t_min and
-// t_max hold N values, or one (stride 0) shared by every ray.
+// t_max hold N values, or one (stride 0) shared by every ray. `interleave` rays are in flight per
+// thread (1, 4 or 8; the results do not depend on it).
 TRT_API void trt_trace(const void* nodes, int width, int32_t root, const float* root_box, const float* prims,
                        const int64_t* kind, const int64_t* ids, int has_spheres, int stack_size, const float* O,
                        const float* D, const float* TMIN, int64_t tmin_stride, const float* TMAX, int64_t tmax_stride,
-                       int64_t N, int any_hit, float* out_t, int64_t* out_id, float* out_uv, uint8_t* out_occ,
-                       int threads) {
+                       int64_t N, int any_hit, int interleave, float* out_t, int64_t* out_id, float* out_uv,
+                       uint8_t* out_occ, int threads) {
   if (N <= 0) return;
-  Scene s{nodes, width, root, root_box, prims, kind, ids, has_spheres != 0, stack_size};
+  Scene s{nodes, width, root, root_box, prims, kind, ids, has_spheres != 0, stack_size, interleave};
   Rays rays{O, D, TMIN, TMAX, tmin_stride, tmax_stride};
   const int64_t chunk = 256;
   const int64_t chunks = (N + chunk - 1) / chunk;

@@ -342,3 +342,17 @@ def test_rays_in_flight_do_not_change_results(gen, width):
         assert all(torch.equal(a, b) for a, b in zip(results[0], other, strict=True))
     with pytest.raises(ValueError, match="interleave"):
         native.NativeAccel(scene.bvh, data.prims, data.kind, data.prim_id, interleave=3)
+
+
+def test_native_build_of_large_nodes_is_the_same_on_any_thread_count(gen):
+    """Nodes near the root are binned and partitioned by several threads; the tree stays the tensor build's."""
+    lo = torch.rand(150000, 3, generator=gen) * torch.tensor([10.0, 3.0, 1.0])
+    hi = lo + torch.rand(150000, 3, generator=gen) * 0.05
+    ref = build_bvh(lo, hi, 2, 16)
+    threads = torch.get_num_threads()
+    try:
+        for k in (1, 2, 4):
+            torch.set_num_threads(k)
+            assert _same_tree(ref, native.build_bvh_native(lo, hi, 2, 16)), k
+    finally:
+        torch.set_num_threads(threads)

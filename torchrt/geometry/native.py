@@ -303,17 +303,18 @@ def collapse(bvh: BVH, width: int = 8) -> WideBVH:
     m = bvh.num_nodes
     if bvh.order.numel() == 0:  # an empty scene: nothing to traverse (queries return misses at once)
         return WideBVH(torch.zeros((0, _NODE_BYTES[width]), dtype=torch.uint8), width, 0, bounds[0].clone(), 0)
-    capacity = max((m + 1) // 2, 1)
-    nodes = torch.empty((capacity, _NODE_BYTES[width]), dtype=torch.uint8)
     depth = ctypes.c_int64(0)
-    used = lib.trt_collapse(_ptr(bounds), _ptr(first), _ptr(count), m, width, _ptr(nodes), ctypes.addressof(depth))
+    used = lib.trt_collapse(_ptr(bounds), _ptr(first), _ptr(count), m, width, None, ctypes.addressof(depth))
     if used < 0:
         raise ValueError("the tree has more than 2**27 primitive slots, beyond the native leaf encoding")
+    nodes = torch.empty((max(used, 0), _NODE_BYTES[width]), dtype=torch.uint8)
+    if used > 0:
+        lib.trt_collapse(_ptr(bounds), _ptr(first), _ptr(count), m, width, _ptr(nodes), ctypes.addressof(depth))
     if int(count[0]) > 0:
         root = ~((0 << 4) | (int(count[0]) - 1))
     else:
         root = 0
-    return WideBVH(nodes[:used].clone(), width, root, bounds[0].clone(), int(depth.value))
+    return WideBVH(nodes, width, root, bounds[0].clone(), int(depth.value))
 
 
 def _trace_impl(

@@ -201,59 +201,94 @@ struct BuildOut {
   int64_t* count;
 };
 
-// One node of one level: bounds, the SAH split and the stable partition of recs[start:start+count]
-// from `src` into `dst`. Returns the left count, or -1 when the node becomes a leaf.
-int64_t process_node(const OpenNode& node, const PrimRec* src, PrimRec* dst, int level_bins, int leaf_size,
-                     float traversal_cost, BuildOut& out, std::vector<int64_t>& cnt_buf,
-                     std::vector<float>& box_buf, std::vector<uint8_t>& bin_of) {
-  const PrimRec* p = src + node.start;
-  const int64_t n = node.count;
-  float nlo[3] = {INFINITY, INFINITY, INFINITY}, nhi[3] = {-INFINITY, -INFINITY, -INFINITY};
+// The per-node work of one level, in phases that also run split over threads for the few large
+// nodes near the root. Every merge is a min, a max or an integer sum, so the result does not
+// depend on how a node's primitives are split into blocks.
+struct NodeBounds {
+  float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
   float clo[3] = {INFINITY, INFINITY, INFINITY}, chi[3] = {-INFINITY, -INFINITY, -INFINITY};
-  for (int64_t i = 0; i < n; ++i) {
-    for (int a = 0; a < 3; ++a) {
-      nlo[a] = std::min(nlo[a], p[i].lo[a]);
-      nhi[a] = std::max(nhi[a], p[i].hi[a]);
-      clo[a] = std::min(clo[a], p[i].c[a]);
-      chi[a] = std::max(chi[a], p[i].c[a]);
+  void add(const PrimRec* p, int64_t n) {
+    for (int64_t i = 0; i < n; ++i) {
+      for (int a = 0; a < 3; ++a) {
+        lo[a] = std::min(lo[a], p[i].lo[a]);
+        hi[a] = std::max(hi[a], p[i].hi[a]);
+        clo[a] = std::min(clo[a], p[i].c[a]);
+        chi[a] = std::max(chi[a], p[i].c[a]);
+      }
     }
   }
-  float* b = out.bounds + node.id * 6;
-  for (int a = 0; a < 3; ++a) {
-    b[a] = nlo[a];
-    b[3 + a] = nhi[a];
+  void merge(const NodeBounds& o) {
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], o.lo[a]);
+      hi[a] = std::max(hi[a], o.hi[a]);
+      clo[a] = std::min(clo[a], o.clo[a]);
+      chi[a] = std::max(chi[a], o.chi[a]);
+    }
   }
+};
+
+struct Binning {
+  int axis = 0;
+  float c_lo = 0.0f, scale = 0.0f;
+  int nb = 0;
+};
+
+inline Binning make_binning(const NodeBounds& nbnd, int level_bins) {
   float extent[3];
-  for (int a = 0; a < 3; ++a) extent[a] = chi[a] - clo[a];
-  int axis = 0;  // argmax, first maximum
-  if (extent[1] > extent[axis]) axis = 1;
-  if (extent[2] > extent[axis]) axis = 2;
-  const float ext = extent[axis];
-  const float c_lo = clo[axis];
-  const float scale = ext > 0.0f ? static_cast<float>(level_bins) / std::max(ext, FLT_MIN) : 0.0f;
-  const int nb = level_bins;
-  cnt_buf.assign(nb, 0);
-  box_buf.assign(static_cast<size_t>(nb) * 6, 0.0f);
-  for (int k = 0; k < nb; ++k) {
-    for (int a = 0; a < 3; ++a) {
-      box_buf[k * 6 + a] = INFINITY;
-      box_buf[k * 6 + 3 + a] = -INFINITY;
+  for (int a = 0; a < 3; ++a) extent[a] = nbnd.chi[a] - nbnd.clo[a];
+  Binning g;
+  if (extent[1] > extent[g.axis]) g.axis = 1;  // argmax, first maximum
+  if (extent[2] > extent[g.axis]) g.axis = 2;
+  const float ext = extent[g.axis];
+  g.c_lo = nbnd.clo[g.axis];
+  g.scale = ext > 0.0f ? static_cast<float>(level_bins) / std::max(ext, FLT_MIN) : 0.0f;
+  g.nb = level_bins;
+  return g;
+}
+
+struct BinStats {
+  int64_t cnt[256];
+  float box[256][6];
+  explicit BinStats(int nb) {
+    for (int k = 0; k < nb; ++k) {
+      cnt[k] = 0;
+      for (int a = 0; a < 3; ++a) {
+        box[k][a] = INFINITY;
+        box[k][3 + a] = -INFINITY;
+      }
     }
   }
-  if (static_cast<int64_t>(bin_of.size()) < n) bin_of.resize(n);
-  for (int64_t i = 0; i < n; ++i) {
-    float v = (p[i].c[axis] - c_lo) * scale;
-    int64_t k = static_cast<int64_t>(v);  // .long() truncates
-    k = std::min<int64_t>(std::max<int64_t>(k, 0), nb - 1);
-    bin_of[i] = static_cast<uint8_t>(k);
-    cnt_buf[k] += 1;
-    float* bb = &box_buf[k * 6];
-    for (int a = 0; a < 3; ++a) {
-      bb[a] = std::min(bb[a], p[i].lo[a]);
-      bb[3 + a] = std::max(bb[3 + a], p[i].hi[a]);
+  void add(const PrimRec* p, int64_t n, const Binning& g, uint8_t* bin_of) {
+    for (int64_t i = 0; i < n; ++i) {
+      const float v = (p[i].c[g.axis] - g.c_lo) * g.scale;
+      int64_t k = static_cast<int64_t>(v);  // .long() truncates
+      k = std::min<int64_t>(std::max<int64_t>(k, 0), g.nb - 1);
+      bin_of[i] = static_cast<uint8_t>(k);
+      cnt[k] += 1;
+      for (int a = 0; a < 3; ++a) {
+        box[k][a] = std::min(box[k][a], p[i].lo[a]);
+        box[k][3 + a] = std::max(box[k][3 + a], p[i].hi[a]);
+      }
     }
   }
-  // Sweeps: area of bins 0..i and of bins i..B-1.
+  void merge(const BinStats& o, int nb) {
+    for (int k = 0; k < nb; ++k) {
+      cnt[k] += o.cnt[k];
+      for (int a = 0; a < 3; ++a) {
+        box[k][a] = std::min(box[k][a], o.box[k][a]);
+        box[k][3 + a] = std::max(box[k][3 + a], o.box[k][3 + a]);
+      }
+    }
+  }
+};
+
+struct SplitChoice {
+  bool make_leaf, can_split;
+  int best_bin;
+};
+
+SplitChoice choose_split(const NodeBounds& nbnd, const BinStats& bs, int nb, int64_t n, int leaf_size,
+                         float traversal_cost) {
   float area_l[256], area_r[256];
   int64_t cum_l[256];
   {
@@ -261,11 +296,11 @@ int64_t process_node(const OpenNode& node, const PrimRec* src, PrimRec* dst, int
     int64_t c = 0;
     for (int k = 0; k < nb; ++k) {
       for (int a = 0; a < 3; ++a) {
-        rlo[a] = std::min(rlo[a], box_buf[k * 6 + a]);
-        rhi[a] = std::max(rhi[a], box_buf[k * 6 + 3 + a]);
+        rlo[a] = std::min(rlo[a], bs.box[k][a]);
+        rhi[a] = std::max(rhi[a], bs.box[k][3 + a]);
       }
       area_l[k] = box_area(rlo, rhi);
-      c += cnt_buf[k];
+      c += bs.cnt[k];
       cum_l[k] = c;
     }
   }
@@ -273,8 +308,8 @@ int64_t process_node(const OpenNode& node, const PrimRec* src, PrimRec* dst, int
     float rlo[3] = {INFINITY, INFINITY, INFINITY}, rhi[3] = {-INFINITY, -INFINITY, -INFINITY};
     for (int k = nb - 1; k >= 0; --k) {
       for (int a = 0; a < 3; ++a) {
-        rlo[a] = std::min(rlo[a], box_buf[k * 6 + a]);
-        rhi[a] = std::max(rhi[a], box_buf[k * 6 + 3 + a]);
+        rlo[a] = std::min(rlo[a], bs.box[k][a]);
+        rhi[a] = std::max(rhi[a], bs.box[k][3 + a]);
       }
       area_r[k] = box_area(rlo, rhi);
     }
@@ -282,51 +317,125 @@ int64_t process_node(const OpenNode& node, const PrimRec* src, PrimRec* dst, int
   const int64_t total = cum_l[nb - 1];
   float best_cost = INFINITY;
   int best_bin = 0;
-  bool first_seen = false;
   for (int k = 0; k + 1 < nb; ++k) {
     const int64_t nl = cum_l[k];
-    const int64_t nr = total - cum_l[k + 1] + cnt_buf[k + 1];
+    const int64_t nr = total - cum_l[k + 1] + bs.cnt[k + 1];
     float cost = INFINITY;
     if (nl > 0 && nr > 0) {
-      float a = static_cast<float>(nl) * area_l[k];
-      float c = static_cast<float>(nr) * area_r[k + 1];
+      const float a = static_cast<float>(nl) * area_l[k];
+      const float c = static_cast<float>(nr) * area_r[k + 1];
       cost = a + c;
     }
-    if (!first_seen || cost < best_cost) {  // min over the row, first minimum
+    if (k == 0 || cost < best_cost) {  // min over the row, first minimum
       best_cost = cost;
       best_bin = k;
-      first_seen = true;
     }
   }
-  const bool can_split = std::isfinite(best_cost);
-  // "better = cost < inf": an unsplittable node keeps bin 0 for everything.
-  if (!can_split) best_bin = 0;
-  const float split_cost = static_cast<float>(traversal_cost) + best_cost / std::max(box_area(nlo, nhi), FLT_MIN);
+  SplitChoice out;
+  out.can_split = std::isfinite(best_cost);
+  out.best_bin = out.can_split ? best_bin : 0;  // "better = cost < inf": unsplittable keeps bin 0
+  const float split_cost = traversal_cost + best_cost / std::max(box_area(nbnd.lo, nbnd.hi), FLT_MIN);
   const bool small = n <= leaf_size;
-  const bool make_leaf = (n == 1) || (small && (!can_split || static_cast<float>(n) <= split_cost));
-  if (make_leaf) {
+  out.make_leaf = (n == 1) || (small && (!out.can_split || static_cast<float>(n) <= split_cost));
+  return out;
+}
+
+inline bool goes_right(const SplitChoice& sc, uint8_t bin, int64_t i, int64_t n) {
+  return sc.can_split ? (bin > sc.best_bin) : (i >= n / 2);
+}
+
+inline void write_bounds(BuildOut& out, int64_t id, const NodeBounds& nbnd) {
+  float* b = out.bounds + id * 6;
+  for (int a = 0; a < 3; ++a) {
+    b[a] = nbnd.lo[a];
+    b[3 + a] = nbnd.hi[a];
+  }
+}
+
+// One node, on the calling thread: bounds, the SAH split and the stable partition of its records
+// from `src` into `dst`. Returns the left count, or -1 when the node becomes a leaf.
+int64_t process_node(const OpenNode& node, const PrimRec* src, PrimRec* dst, int level_bins, int leaf_size,
+                     float traversal_cost, BuildOut& out, std::vector<uint8_t>& bin_of) {
+  const PrimRec* p = src + node.start;
+  const int64_t n = node.count;
+  NodeBounds nbnd;
+  nbnd.add(p, n);
+  write_bounds(out, node.id, nbnd);
+  const Binning g = make_binning(nbnd, level_bins);
+  if (static_cast<int64_t>(bin_of.size()) < n) bin_of.resize(n);
+  BinStats bs(g.nb);
+  bs.add(p, n, g, bin_of.data());
+  const SplitChoice sc = choose_split(nbnd, bs, g.nb, n, leaf_size, traversal_cost);
+  if (sc.make_leaf) {
     out.first[node.id] = node.start;
     out.count[node.id] = n;
     std::memcpy(dst + node.start, p, sizeof(PrimRec) * n);
     return -1;
   }
-  // Stable partition: the SAH side, or halves by position when no plane separates the centroids.
   int64_t n_left = 0;
-  if (can_split) {
-    for (int64_t i = 0; i < n; ++i) n_left += bin_of[i] > best_bin ? 0 : 1;
-  } else {
-    n_left = n / 2;
-  }
+  for (int64_t i = 0; i < n; ++i) n_left += goes_right(sc, bin_of[i], i, n) ? 0 : 1;
   PrimRec* d = dst + node.start;
   int64_t li = 0, ri = n_left;
   for (int64_t i = 0; i < n; ++i) {
-    const bool right = can_split ? (bin_of[i] > best_bin) : (i >= n / 2);
-    if (right) {
+    if (goes_right(sc, bin_of[i], i, n)) {
       d[ri++] = p[i];
     } else {
       d[li++] = p[i];
     }
   }
+  return n_left;
+}
+
+// The same for one large node, each phase split over `threads` in contiguous blocks; the stable
+// partition writes each block's left and right records at offsets from the blocks before it.
+int64_t process_large_node(const OpenNode& node, const PrimRec* src, PrimRec* dst, int level_bins, int leaf_size,
+                           float traversal_cost, BuildOut& out, std::vector<uint8_t>& bin_of, int threads) {
+  const PrimRec* p = src + node.start;
+  const int64_t n = node.count;
+  const int64_t blocks = std::max(1, threads) * 4;
+  auto lo_of = [&](int64_t b) { return b * n / blocks; };
+  std::vector<NodeBounds> part_bounds(blocks);
+  parallel_for(blocks, threads, [&](int64_t b) { part_bounds[b].add(p + lo_of(b), lo_of(b + 1) - lo_of(b)); });
+  NodeBounds nbnd;
+  for (const auto& pb : part_bounds) nbnd.merge(pb);
+  write_bounds(out, node.id, nbnd);
+  const Binning g = make_binning(nbnd, level_bins);
+  if (static_cast<int64_t>(bin_of.size()) < n) bin_of.resize(n);
+  std::vector<BinStats> part_bins(blocks, BinStats(g.nb));
+  parallel_for(blocks, threads, [&](int64_t b) {
+    part_bins[b].add(p + lo_of(b), lo_of(b + 1) - lo_of(b), g, bin_of.data() + lo_of(b));
+  });
+  BinStats bs(g.nb);
+  for (const auto& pb : part_bins) bs.merge(pb, g.nb);
+  const SplitChoice sc = choose_split(nbnd, bs, g.nb, n, leaf_size, traversal_cost);
+  if (sc.make_leaf) {
+    out.first[node.id] = node.start;
+    out.count[node.id] = n;
+    std::memcpy(dst + node.start, p, sizeof(PrimRec) * n);
+    return -1;
+  }
+  std::vector<int64_t> left_of(blocks + 1, 0);
+  for (int64_t b = 0; b < blocks; ++b) {
+    int64_t l = 0;
+    if (sc.can_split) {
+      for (int k = 0; k <= sc.best_bin; ++k) l += part_bins[b].cnt[k];
+    } else {
+      l = std::max<int64_t>(0, std::min(lo_of(b + 1), n / 2) - lo_of(b));
+    }
+    left_of[b + 1] = left_of[b] + l;
+  }
+  const int64_t n_left = left_of[blocks];
+  PrimRec* d = dst + node.start;
+  parallel_for(blocks, threads, [&](int64_t b) {
+    int64_t li = left_of[b], ri = n_left + (lo_of(b) - left_of[b]);
+    for (int64_t i = lo_of(b); i < lo_of(b + 1); ++i) {
+      if (goes_right(sc, bin_of[i], i, n)) {
+        d[ri++] = p[i];
+      } else {
+        d[li++] = p[i];
+      }
+    }
+  });
   return n_left;
 }
 
@@ -387,25 +496,27 @@ struct Collapser {
       ++nk;
     }
     const int64_t me = used++;
-    WideNode<W>& node = nodes[me];
-    for (int i = 0; i < W; ++i) {
-      for (int a = 0; a < 3; ++a) {
-        node.lo[a][i] = INFINITY;
-        node.hi[a][i] = -INFINITY;
+    if (nodes != nullptr) {
+      WideNode<W>& node = nodes[me];
+      for (int i = 0; i < W; ++i) {
+        for (int a = 0; a < 3; ++a) {
+          node.lo[a][i] = INFINITY;
+          node.hi[a][i] = -INFINITY;
+        }
+        node.child[i] = leaf_code(0, 1);
       }
-      node.child[i] = leaf_code(0, 1);
-    }
-    for (int i = 0; i < nk; ++i) {
-      const float* bb = bounds + kids[i] * 6;
-      for (int a = 0; a < 3; ++a) {
-        nodes[me].lo[a][i] = bb[a];
-        nodes[me].hi[a][i] = bb[3 + a];
+      for (int i = 0; i < nk; ++i) {
+        const float* bb = bounds + kids[i] * 6;
+        for (int a = 0; a < 3; ++a) {
+          node.lo[a][i] = bb[a];
+          node.hi[a][i] = bb[3 + a];
+        }
       }
     }
     for (int i = 0; i < nk; ++i) {
       const int64_t c = kids[i];
-      int32_t code = count[c] > 0 ? leaf_code(first[c], count[c]) : static_cast<int32_t>(make(c, depth + 1));
-      nodes[me].child[i] = code;  // `nodes` may not move: it is sized for the worst case
+      const int32_t code = count[c] > 0 ? leaf_code(first[c], count[c]) : static_cast<int32_t>(make(c, depth + 1));
+      if (nodes != nullptr) nodes[me].child[i] = code;  // `nodes` never moves: it is sized by a counting pass
     }
     return me;
   }
@@ -972,25 +1083,29 @@ TRT_API int64_t trt_build_bvh(const float* lo, const float* hi, int64_t P, int l
                               int64_t* out_order, int64_t* out_depth, int threads) {
   if (P <= 0) return 0;
   std::vector<PrimRec> a(P), b(P);
-  for (int64_t i = 0; i < P; ++i) {
-    for (int k = 0; k < 3; ++k) {
-      a[i].lo[k] = lo[3 * i + k];
-      a[i].hi[k] = hi[3 * i + k];
-      a[i].c[k] = 0.5f * (lo[3 * i + k] + hi[3 * i + k]);
+  const int64_t fill_blocks = std::max(1, threads) * 4;
+  parallel_for(fill_blocks, P > 65536 ? threads : 1, [&](int64_t blk) {
+    for (int64_t i = blk * P / fill_blocks; i < (blk + 1) * P / fill_blocks; ++i) {
+      for (int k = 0; k < 3; ++k) {
+        a[i].lo[k] = lo[3 * i + k];
+        a[i].hi[k] = hi[3 * i + k];
+        a[i].c[k] = 0.5f * (lo[3 * i + k] + hi[3 * i + k]);
+      }
+      a[i].id = static_cast<int32_t>(i);
     }
-    a[i].id = static_cast<int32_t>(i);
-  }
+  });
   const int64_t max_nodes = 2 * P - 1;
-  for (int64_t i = 0; i < max_nodes; ++i) {
-    out_first[i] = 0;
-    out_count[i] = 0;
-  }
+  std::memset(out_first, 0, sizeof(int64_t) * max_nodes);
+  std::memset(out_count, 0, sizeof(int64_t) * max_nodes);
   BuildOut out{out_bounds, out_first, out_count};
   std::vector<OpenNode> level{{0, P, 0}}, next_level;
   int64_t next_id = 1;
   int64_t depth = 0;
   PrimRec* src = a.data();
   PrimRec* dst = b.data();
+  std::vector<uint8_t> big_bins;
+  // Nodes at least this large run one at a time with their phases split over the threads.
+  const int64_t large = threads > 1 ? std::max<int64_t>(P / (4 * threads), 32768) : INT64_MAX;
   while (!level.empty()) {
     ++depth;
     const int64_t k = static_cast<int64_t>(level.size());
@@ -998,20 +1113,26 @@ TRT_API int64_t trt_build_bvh(const float* lo, const float* hi, int64_t P, int l
     for (const auto& nd : level) total += nd.count;
     const int64_t avg = (total + k - 1) / k;
     const int level_bins = static_cast<int>(std::min<int64_t>(bins, std::max<int64_t>(4, 2 * avg)));
-    std::vector<int64_t> n_left(k);
-    // Nodes are independent; large levels are split over threads in contiguous blocks.
-    const int64_t blocks = std::min<int64_t>(k, std::max(1, threads) * 8);
-    std::function<void(int64_t)> fn = [&](int64_t blk) {
-      std::vector<int64_t> cnt_buf;
-      std::vector<float> box_buf;
-      std::vector<uint8_t> bin_of;
-      const int64_t s0 = blk * k / blocks, s1 = (blk + 1) * k / blocks;
-      for (int64_t j = s0; j < s1; ++j) {
-        n_left[j] = process_node(level[j], src, dst, level_bins, leaf_size, traversal_cost, out, cnt_buf, box_buf,
-                                 bin_of);
+    std::vector<int64_t> n_left(k, -2);
+    std::vector<int64_t> rest;
+    for (int64_t j = 0; j < k; ++j) {
+      if (level[j].count >= large) {
+        n_left[j] = process_large_node(level[j], src, dst, level_bins, leaf_size, traversal_cost, out, big_bins,
+                                       threads);
+      } else {
+        rest.push_back(j);
       }
-    };
-    parallel_for(blocks, total > 4096 ? threads : 1, fn);
+    }
+    // The other nodes are independent: contiguous blocks of them per thread.
+    const int64_t r = static_cast<int64_t>(rest.size());
+    const int64_t blocks = std::min<int64_t>(r, std::max(1, threads) * 8);
+    parallel_for(blocks, total > 4096 ? threads : 1, [&](int64_t blk) {
+      std::vector<uint8_t> bin_of;
+      for (int64_t q = blk * r / blocks; q < (blk + 1) * r / blocks; ++q) {
+        const int64_t j = rest[q];
+        n_left[j] = process_node(level[j], src, dst, level_bins, leaf_size, traversal_cost, out, bin_of);
+      }
+    });
     next_level.clear();
     for (int64_t j = 0; j < k; ++j) {
       if (n_left[j] < 0) continue;
@@ -1038,9 +1159,10 @@ TRT_API int64_t trt_build_bvh(const float* lo, const float* hi, int64_t P, int l
   return next_id;
 }
 
-// Collapses a binary BVH (internal root) into width-4 or width-8 nodes; `out_nodes` holds room
-// for max(M/2, 1) nodes of 128 (W=4) or 256 (W=8) bytes. Returns the node count, and the wide
-// depth through `out_depth`. Returns -1 when a leaf would not fit the 28-bit slot encoding.
+// Collapses a binary BVH (internal root) into width-4 or width-8 nodes of 128 or 256 bytes; with
+// `out_nodes` null it only counts them (the caller then allocates exactly that many). Returns the
+// node count, and the wide depth through `out_depth`; -1 when a leaf would not fit the 28-bit slot
+// encoding.
 TRT_API int64_t trt_collapse(const float* bounds, const int64_t* first, const int64_t* count, int64_t M, int width,
                              void* out_nodes, int64_t* out_depth) {
   if (M <= 1 || count[0] > 0) {  // a leaf root, or an empty tree

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 import warnings
@@ -137,6 +138,9 @@ def _render(args: argparse.Namespace) -> int:
         integrator = "eyelight"
     seed = args.seed if args.seed is not None else opts.get("seed", 0)
     t0 = time.perf_counter()
+    if args.accel is not None:
+        os.environ["TORCHRT_ACCEL"] = args.accel  # scenes that frames and passes load in this process too
+        scene.use_accel(args.accel)
     scene.build()
     options = {}
     if integrator in ("path", "direct"):
@@ -173,7 +177,10 @@ def _render(args: argparse.Namespace) -> int:
     cam = scene.camera
     rate = float(out["spp"].sum()) / max(elapsed, 1e-9)
     where = ", ".join(str(p) for p in written) or "nothing written (give -o or --png)"
-    print(f"{cam.width}x{cam.height}, {spp} spp, {integrator}: {elapsed:.2f} s ({rate:,.0f} samples/s) -> {where}")
+    print(
+        f"{cam.width}x{cam.height}, {spp} spp, {integrator}, rays: {scene.accel}: {elapsed:.2f} s "
+        f"({rate:,.0f} samples/s) -> {where}"
+    )
     return 0
 
 
@@ -212,7 +219,10 @@ def _write_outputs(args: argparse.Namespace, out: Any, spp: int, seed: int, inte
 
 
 def _info(args: argparse.Namespace) -> int:
-    scene = _load(args.scene, None, _parse_set(args.set), "cpu").build()
+    scene = _load(args.scene, None, _parse_set(args.set), "cpu")
+    if args.accel is not None:
+        scene.use_accel(args.accel)
+    scene.build()
     bvh = scene.bvh
     lo, hi = (b.tolist() for b in scene.bounds())
     print(f"{scene}")
@@ -230,6 +240,7 @@ def _info(args: argparse.Namespace) -> int:
     if cam is not None:
         print(f"camera: {cam.width}x{cam.height}, fov {cam.fov} ({cam.fov_axis})")
     print(f"BVH: {bvh.num_nodes} nodes, depth {bvh.depth}, largest leaf {bvh.leaf_size}, SAH cost {bvh.sah_cost():.1f}")
+    print(f"rays: {scene.accel_description()}")
     print(f"build: {scene.build_seconds:.3f} s")
     return 0
 
@@ -254,6 +265,7 @@ def main(argv: list[str] | None = None) -> int:
     from torchrt.lights.lightset import SPHERE_SAMPLING
     from torchrt.lights.selection import LIGHT_SAMPLERS
     from torchrt.render import INTEGRATORS, SAMPLERS
+    from torchrt.scene.scene import ACCELS
 
     ap = argparse.ArgumentParser(prog="torchrt", description="A path tracer in PyTorch tensor code.")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -283,6 +295,7 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--frame", type=int, default=0, help="animation frame (scene files with an animation table)")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scene value")
     r.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
+    r.add_argument("--accel", choices=ACCELS, help="ray queries: auto (default, TORCHRT_ACCEL), native or tensor")
     r.add_argument("--frames", help="render animation frames A:B (B exclusive) into the folder -o DIR")
     r.add_argument("--backend", default="local", choices=("local", "ray"), help="where --frames run (default local)")
     r.add_argument("--ray-address", help="a running Ray cluster (default: RAY_ADDRESS, else a local one)")
@@ -290,6 +303,7 @@ def main(argv: list[str] | None = None) -> int:
     i = sub.add_parser("info", help="print what a scene holds: shapes, materials, lights, BVH")
     i.add_argument("scene")
     i.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    i.add_argument("--accel", choices=ACCELS, help="ray queries: auto (default, TORCHRT_ACCEL), native or tensor")
     i.set_defaults(func=_info)
     st = sub.add_parser("study", help="run the lessons of the talk and print the reproduction table")
     st.add_argument("--quick", action="store_true", help="small images and references (about a minute)")

@@ -106,7 +106,7 @@ def test_cli_scene_file_with_overrides(tmp_path, capsys):
            "--set", "camera.fov=30", "--png", str(png)]  # fmt: skip
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
     assert done.returncode == 0, done.stderr
-    assert "24x16, 1 spp, path" in done.stdout and str(png) in done.stdout
+    assert "24x16, 1 spp, path, rays: native" in done.stdout and str(png) in done.stdout
     assert png.read_bytes()[:4] == b"\x89PNG"
     assert main(["info", str(cornell)]) == 0
     info = capsys.readouterr().out
@@ -133,3 +133,22 @@ def test_render_independent_of_batch_size():
     for name in a:
         torch.testing.assert_close(a[name], b[name], rtol=1e-6, atol=1e-7)
         torch.testing.assert_close(a[name], c[name], rtol=1e-6, atol=1e-7)
+
+
+def test_cli_accel_choice_is_reported_and_gives_the_same_image(tmp_path, capsys, monkeypatch):
+    from torchrt.io import read_exr
+
+    monkeypatch.setenv("TORCHRT_ACCEL", "auto")  # restored afterwards: --accel sets it for the process
+    assert main(["info", "cornell_box", "--accel", "tensor"]) == 0
+    assert "rays: tensor traversal" in capsys.readouterr().out
+    assert main(["info", "cornell_box"]) == 0
+    assert "rays: native kernel, BVH8" in capsys.readouterr().out
+    images = {}
+    for accel in ("native", "tensor"):
+        out = tmp_path / f"{accel}.exr"
+        args = ["render", "cornell_box", "--resolution", "16x12", "--spp", "2", "--accel", accel, "-o", str(out)]
+        assert main(args) == 0
+        assert f"rays: {accel}" in capsys.readouterr().out
+        images[accel] = read_exr(out)
+    for name, value in images["native"].items():
+        assert torch.equal(value, images["tensor"][name]), name

@@ -304,6 +304,16 @@ class Scene:
         self.build_seconds = time.perf_counter() - start
         return self
 
+    def use_accel(self, accel: str) -> Scene:
+        """Switch the accelerator (``"auto"``, ``"native"`` or ``"tensor"``); the tree is rebuilt at the next query."""
+        if accel not in ACCELS:
+            raise ValueError(f"accel must be one of {', '.join(ACCELS)}; got {accel!r}")
+        if accel != self.accel_request:
+            self.accel_request = accel
+            self._data = None
+            self._native = None
+        return self
+
     def _resolve_accel(self) -> str:
         """``"native"`` or ``"tensor"``: what :attr:`accel_request` comes to for this scene here."""
         if self.accel_request == "tensor":

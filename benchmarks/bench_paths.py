@@ -1,8 +1,9 @@
 """Path-tracing benchmark: torchrt beside Mitsuba 3 (``llvm_ad_rgb``), one process, same scenes.
 
 1. Throughput: path samples per second on the Cornell box (scenes/cornell_box.xml) at 256x256,
-   max depth 5 and 8. torchrt runs warm (the compiled traversal step already built) with its
-   default options; Mitsuba renders the same geometry (through :func:`to_mitsuba`; its own
+   max depth 5 and 8. torchrt runs warm with its default options (ray queries in the native
+   kernel), and a second timed render measures the share of its time inside ``Scene.trace`` and
+   ``Scene.occluded``; Mitsuba renders the same geometry (through :func:`to_mitsuba`; its own
    ``path`` integrator, independent sampler), timed on the second render so that its kernel JIT
    is excluded.
 2. Equal-time error: relMSE (epsilon 0.01) against a converged Mitsuba image, after the same
@@ -24,6 +25,8 @@ import platform
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -107,21 +110,52 @@ def rel_mse(img: torch.Tensor, ref: torch.Tensor, eps: float = 0.01) -> float:
     return float(((img - ref) ** 2 / (ref**2 + eps)).mean())
 
 
+@contextmanager
+def ray_query_time() -> Iterator[dict[str, float]]:
+    """Seconds spent inside ``Scene.trace`` and ``Scene.occluded`` while the block runs."""
+    spent = {"trace": 0.0, "occluded": 0.0}
+    originals = {name: getattr(torchrt.Scene, name) for name in spent}
+
+    def timed(name: str) -> Any:
+        def call(self: torchrt.Scene, *a: Any, **k: Any) -> Any:
+            t0 = time.perf_counter()
+            try:
+                return originals[name](self, *a, **k)
+            finally:
+                spent[name] += time.perf_counter() - t0
+
+        return call
+
+    for name in spent:
+        setattr(torchrt.Scene, name, timed(name))
+    try:
+        yield spent
+    finally:
+        for name, fn in originals.items():
+            setattr(torchrt.Scene, name, fn)
+
+
 def throughput(mi: Any, quick: bool) -> list[str]:
     res = 128 if quick else 256
-    rows = ["| max depth | torchrt Msamples/s | Mitsuba Msamples/s | ratio |", "|---:|---:|---:|---:|"]
+    rows = [
+        "| max depth | torchrt Msamples/s | Mitsuba Msamples/s | ratio | torchrt time in trace / occluded |",
+        "|---:|---:|---:|---:|---:|",
+    ]
     scene = torchrt.load_scene(ROOT / "scenes" / "cornell_box.xml", res=res)
     for depth in (5, 8):
-        spp = 4 if quick else 8
+        spp = 4 if quick else 16
         _tr_render(scene, 1, max_depth=depth)
         _tr_render(scene, 2, max_depth=depth)
         _, t_tr = _tr_render(scene, spp, max_depth=depth)
+        with ray_query_time() as spent:
+            _, t_prof = _tr_render(scene, spp, max_depth=depth)
         mscene = mi.load_dict(to_mitsuba(mi, scene, spp, depth))
         _mi_render(mi, mscene, spp)
         mi_spp = 4 * spp
         _, t_mi = _mi_render(mi, mscene, mi_spp, seed=1)
         a, b = res * res * spp / t_tr / 1e6, res * res * mi_spp / t_mi / 1e6
-        rows.append(f"| {depth} | {a:.3f} | {b:.2f} | {a / b:.1%} |")
+        share = f"{spent['trace'] / t_prof:.0%} / {spent['occluded'] / t_prof:.0%}"
+        rows.append(f"| {depth} | {a:.3f} | {b:.2f} | {a / b:.1%} | {share} |")
         print(rows[-1], flush=True)
     return rows
 

@@ -279,6 +279,39 @@ def table(rows: list[dict], infos: list[dict]) -> str:
     return "\n".join(out)
 
 
+def variants(args) -> str:
+    """Native kernel layouts and traversal orders on the same rays: width, child order, rays in flight."""
+    configs = [(2, True, 1), (4, True, 1), (8, True, 1), (8, False, 1), (8, True, 4), (8, True, 8)]
+    lines = [
+        "| mesh | rays | query | " + " | ".join(
+            f"BVH{w}{'' if near else ' node order'}{f', {k} in flight' if k > 1 else ''}" for w, near, k in configs
+        ) + " |",
+        "|---|---|---|" + "---:|" * len(configs),
+    ]
+    for name, v, f in load_meshes(args.quick):
+        scene = Scene(leaf_size=args.leaf_size, bins=args.bins, accel="native")
+        scene.add_mesh(torch.from_numpy(v), torch.from_numpy(f), name=name)
+        data = scene.traversal_data
+        accels = [
+            NativeAccel(scene.bvh, data.prims, data.kind, data.prim_id, width=w, interleave=k, near_first=near)
+            for w, near, k in configs
+        ]
+        for kind, (o, d) in make_rays(scene, camera_for(v, args.res)).items():
+            b0, b1 = torch.zeros(1), torch.full((1,), float("inf"))
+            for query in ("closest", "occluded"):
+                rates = [0.0] * len(accels)
+                for _ in range(args.repeats):  # alternate the variants, keep each one's best
+                    for i, acc in enumerate(accels):
+                        fn = acc.occluded if query == "occluded" else acc.closest
+                        t0 = time.perf_counter()
+                        fn(o, d, b0, b1)
+                        rates[i] = max(rates[i], o.shape[0] / (time.perf_counter() - t0) / 1e6)
+                line = f"| {name} | {kind} | {query} | " + " | ".join(f"{r:.2f}" for r in rates) + " |"
+                print(line, flush=True)
+                lines.append(line)
+    return "\n".join(lines)
+
+
 def sweep(args) -> str:
     """Leaf size x bins on the bunny: build time, SAH cost, tensor traversal throughput (closest hit)."""
     name, v, f = load_meshes(True)[0]
@@ -321,6 +354,7 @@ def main() -> None:
     ap.add_argument("--mesh", choices=["bunny", "all"], default="all")
     ap.add_argument("--sweep", action="store_true", help="measure leaf size x bins on the bunny instead")
     ap.add_argument("--no-tensor", dest="tensor", action="store_false", help="skip the tensor traversal (slow)")
+    ap.add_argument("--variants", action="store_true", help="compare native node widths and visiting orders instead")
     ap.add_argument("--out", type=Path, help="write the table to this markdown file (section replaced)")
     args = ap.parse_args()
     if args.quick:
@@ -330,6 +364,12 @@ def main() -> None:
         text = sweep(args)
         if args.out:
             write_section(args.out, "sweep", "BVH options: leaf size x bins (bunny)", args, text)
+        return
+    if args.variants:
+        text = variants(args)
+        if args.out:
+            write_section(args.out, "variants", "Native kernel variants: Mrays/s (2 threads)", args, text,
+                          command="--variants", options=f"{args.res}x{args.res} camera, best of {args.repeats}")  # fmt: skip
         return
     rows, infos = [], []
     for name, v, f in load_meshes(args.quick):
@@ -345,7 +385,14 @@ def main() -> None:
 
 
 def write_section(
-    path: Path, key: str, title: str, args, text: str, command: str | None = None, options: str | None = None
+    path: Path,
+    key: str,
+    title: str,
+    args,
+    text: str,
+    command: str | None = None,
+    options: str | None = None,
+    script: str | None = None,
 ) -> None:
     """Replace (or append) the generated section ``key`` of the results file."""
     if command is None or options is None:
@@ -357,7 +404,8 @@ def write_section(
             options = f"leaf size {args.leaf_size}, {args.bins} bins, " + options
     section = (
         f"<!-- bench_{key} -->\n## {title}\n\nMachine: {machine()}.\n"
-        f"Command: `python benchmarks/{'bench_samplers.py' if key == 'samplers' else 'bench_rays.py'} {command}` "
+        f"Command: `python benchmarks/{script or ('bench_samplers.py' if key == 'samplers' else 'bench_rays.py')} "
+        f"{command}` "
         f"({options}).\n\n{text}\n<!-- /bench_{key} -->\n"
     )
     old = path.read_text() if path.exists() else "# Benchmark results\n"

@@ -99,7 +99,7 @@ def _assert_same(scene: Scene, o, d, t_max=None, t_min=0.0) -> float:
 
 
 @pytest.mark.parametrize("leaf_size", [1, 2, 4, 8])
-@pytest.mark.parametrize("width", [4, 8])
+@pytest.mark.parametrize("width", [2, 4, 8])
 def test_soup_with_spheres_agrees_exactly(gen, leaf_size, width, monkeypatch):
     monkeypatch.setattr(native, "DEFAULT_WIDTH", width)
     scene = _soup(gen, leaf_size=leaf_size)
@@ -325,9 +325,9 @@ def test_runtime_build_into_the_cache_and_stale_libraries(tmp_path):
     )
 
 
-@pytest.mark.parametrize("width", [4, 8])
-def test_rays_in_flight_do_not_change_results(gen, width):
-    """Interleaving 4 or 8 rays per thread (chosen for large trees) gives the one-at-a-time bits."""
+@pytest.mark.parametrize("width", [2, 4, 8])
+def test_rays_in_flight_and_visit_order_do_not_change_results(gen, width):
+    """Interleaving rays, node width and child order change the time only, not a bit of the result."""
     scene = _soup(gen, n_tri=300, n_sph=6)
     data = scene.traversal_data
     o = torch.randn(3000, 3, generator=gen) * 3
@@ -336,8 +336,12 @@ def test_rays_in_flight_do_not_change_results(gen, width):
     t_min, t_max = torch.rand(3000, generator=gen) * 0.2, torch.rand(3000, generator=gen) * 6
     results = []
     for interleave in (1, 4, 8):
-        acc = native.NativeAccel(scene.bvh, data.prims, data.kind, data.prim_id, width=width, interleave=interleave)
-        results.append((*acc.closest(o, d, t_min, t_max), acc.occluded(o, d, t_min, t_max)))
+        for near_first in (True, False):
+            acc = native.NativeAccel(
+                scene.bvh, data.prims, data.kind, data.prim_id, width=width, interleave=interleave,
+                near_first=near_first,
+            )  # fmt: skip
+            results.append((*acc.closest(o, d, t_min, t_max), acc.occluded(o, d, t_min, t_max)))
     for other in results[1:]:
         assert all(torch.equal(a, b) for a, b in zip(results[0], other, strict=True))
     with pytest.raises(ValueError, match="interleave"):

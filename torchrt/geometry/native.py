@@ -52,13 +52,13 @@ __all__ = [
 
 _HERE = Path(__file__).resolve().parent
 _CSRC = _HERE / "csrc"
-_ABI_VERSION = 3
+_ABI_VERSION = 4
 #: Node width of :class:`NativeAccel` (benchmarks/RESULTS.md: BVH8 beat BVH4 on every case).
 DEFAULT_WIDTH = 8
 #: Trees larger than this (about the L2 cache) interleave 8 rays per thread (benchmarks/RESULTS.md).
 INTERLEAVE_ABOVE_BYTES = 4 << 20
 #: Wide node sizes in bytes (csrc/rays.cpp ``WideNode``).
-_NODE_BYTES = {4: 128, 8: 256}
+_NODE_BYTES = {2: 64, 4: 128, 8: 256}
 _P = ctypes.c_void_p
 _I64 = ctypes.c_int64
 _I32 = ctypes.c_int32
@@ -95,8 +95,8 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.trt_collapse.argtypes = [_P, _P, _P, _I64, ctypes.c_int, _P, _P]
     lib.trt_trace.restype = None
     lib.trt_trace.argtypes = [_P, ctypes.c_int, _I32, _P, _P, _P, _P, ctypes.c_int, ctypes.c_int,
-                              _P, _P, _P, _I64, _P, _I64, _I64, ctypes.c_int, ctypes.c_int, _P, _P, _P, _P,
-                              ctypes.c_int]  # fmt: skip
+                              _P, _P, _P, _I64, _P, _I64, _I64, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+                              _P, _P, _P, _P, ctypes.c_int]  # fmt: skip
     return lib
 
 
@@ -291,13 +291,15 @@ class WideBVH:
 def collapse(bvh: BVH, width: int = 8) -> WideBVH:
     """Collapse a binary :class:`~torchrt.geometry.bvh.BVH` into 4- or 8-wide nodes (leaves unchanged).
 
+    Width 2 keeps the binary tree (in the kernel's node layout), for comparison.
+
     Raises:
         ValueError: for a width other than 4 or 8, or a tree beyond the kernel's leaf encoding
             (more than 2**27 primitive slots).
     """
     lib = _require(library())
     if width not in _NODE_BYTES:
-        raise ValueError(f"width must be one of 4, 8; got {width}")
+        raise ValueError(f"width must be one of 2, 4, 8; got {width}")
     bounds = bvh.bounds.to(torch.float32).contiguous()
     first, count = bvh.first.contiguous(), bvh.count.contiguous()
     m = bvh.num_nodes
@@ -320,7 +322,7 @@ def collapse(bvh: BVH, width: int = 8) -> WideBVH:
 def _trace_impl(
     nodes: torch.Tensor, prims: torch.Tensor, kind: torch.Tensor, ids: torch.Tensor, root_box: torch.Tensor,
     origin: torch.Tensor, direction: torch.Tensor, t_min: torch.Tensor, t_max: torch.Tensor,
-    width: int, root: int, stack_size: int, has_spheres: bool, interleave: int, any_hit: bool,
+    width: int, root: int, stack_size: int, has_spheres: bool, interleave: int, near_first: bool, any_hit: bool,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:  # fmt: skip
     lib = _State.lib or _require(library())
     n = origin.shape[0]
@@ -354,7 +356,7 @@ def _trace_impl(
             nodes.data_ptr(), width, root, root_box.data_ptr(), prims.data_ptr(), kind.data_ptr(), ids.data_ptr(),
             has_spheres, stack_size, rays[0].data_ptr(), rays[1].data_ptr(),
             rays[2].data_ptr(), int(rays[2].shape[0] == n), rays[3].data_ptr(), int(rays[3].shape[0] == n),
-            n, any_hit, interleave, t.data_ptr(), idx.data_ptr(), uv.data_ptr(), occ.data_ptr(),
+            n, any_hit, interleave, near_first, t.data_ptr(), idx.data_ptr(), uv.data_ptr(), occ.data_ptr(),
             torch.get_num_threads(),
         )  # fmt: skip
     return t, idx, uv, occ
@@ -362,7 +364,7 @@ def _trace_impl(
 
 _SCENE_ARGS = "Tensor nodes, Tensor prims, Tensor kind, Tensor ids, Tensor root_box"
 _RAY_ARGS = "Tensor origin, Tensor direction, Tensor t_min, Tensor t_max"
-_TREE_ARGS = "int width, int root, int stack_size, bool has_spheres, int interleave"
+_TREE_ARGS = "int width, int root, int stack_size, bool has_spheres, int interleave, bool near_first"
 _LIBRARY = torch.library.Library("torchrt", "DEF")
 _LIBRARY.define(f"closest_hit({_SCENE_ARGS}, {_RAY_ARGS}, {_TREE_ARGS}) -> (Tensor, Tensor, Tensor)")
 _LIBRARY.define(f"any_hit({_SCENE_ARGS}, {_RAY_ARGS}, {_TREE_ARGS}) -> Tensor")
@@ -401,9 +403,11 @@ class NativeAccel:
             centre and radius), as :class:`~torchrt.geometry.traversal.TraversalData` holds them.
         kind: (P,) int64, 0 triangle, 1 sphere, in leaf order.
         prim_id: (P,) int64 scene primitive id of each leaf slot.
-        width: node width, 4 or 8 (default :data:`DEFAULT_WIDTH`).
+        width: node width, 2, 4 or 8 (default :data:`DEFAULT_WIDTH`).
         interleave: rays in flight per thread, 1, 4 or 8 (default: 8 when the tree and primitives
             exceed :data:`INTERLEAVE_ABOVE_BYTES`, where traversal waits on memory, else 1).
+        near_first: closest-hit queries visit hit children nearest first (the default), else in
+            node order. Neither this nor ``interleave`` nor ``width`` changes a result, only the time.
     """
 
     def __init__(
@@ -414,6 +418,7 @@ class NativeAccel:
         prim_id: torch.Tensor,
         width: int | None = None,
         interleave: int | None = None,
+        near_first: bool = True,
     ) -> None:
         self.wide = collapse(bvh, DEFAULT_WIDTH if width is None else width)
         self.prims = prims.to(torch.float32).contiguous()
@@ -426,6 +431,7 @@ class NativeAccel:
         if interleave not in (1, 4, 8):
             raise ValueError(f"interleave must be one of 1, 4, 8; got {interleave}")
         self.interleave = interleave
+        self.near_first = near_first
 
     @property
     def nbytes(self) -> int:
@@ -440,8 +446,9 @@ class NativeAccel:
     def _args(self) -> tuple[torch.Tensor, ...]:
         return self.wide.nodes, self.prims, self.kind, self.prim_id, self.wide.root_box
 
-    def _tree(self) -> tuple[int, int, int, bool, int]:
-        return self.wide.width, self.wide.root, self.wide.stack_size, self.has_spheres, self.interleave
+    def _tree(self) -> tuple[int, int, int, bool, int, bool]:
+        w = self.wide
+        return w.width, w.root, w.stack_size, self.has_spheres, self.interleave, self.near_first
 
     def closest(
         self, origin: torch.Tensor, direction: torch.Tensor, t_min: torch.Tensor, t_max: torch.Tensor

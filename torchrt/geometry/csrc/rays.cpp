@@ -40,7 +40,7 @@
 
 namespace {
 
-constexpr int kVersion = 3;
+constexpr int kVersion = 4;
 constexpr double kEps32 = 1.0 / 16777216.0;  // 2^-24
 
 constexpr double gamma_d(int n) { return n * kEps32 / (1.0 - n * kEps32); }
@@ -448,6 +448,7 @@ struct alignas(64) WideNode {
   float hi[3][W];
   int32_t child[W];  // >= 0: wide node index; < 0: leaf, ~code = (first << 4) | (count - 1)
 };
+static_assert(sizeof(WideNode<2>) == 64, "BVH2 node layout");
 static_assert(sizeof(WideNode<4>) == 128, "BVH4 node layout");
 static_assert(sizeof(WideNode<8>) == 256, "BVH8 node layout");
 
@@ -642,6 +643,7 @@ struct Scene {
   bool has_spheres;
   int stack_size;
   int interleave;  // rays in flight per thread: 1 (one after another), 4 or 8
+  bool near_first;  // closest hit: visit hit children nearest first (else in node order; same results)
 };
 
 // Slab test (torchrt.geometry.bounds.slab_test) of one box: entry distance, or +inf when missed.
@@ -824,7 +826,7 @@ void trace_range(const Scene& s, const Rays& rays, int64_t begin, int64_t end, f
               }
               const int c2 = __builtin_ctz(mask);
               if ((mask & (mask - 1)) == 0) {  // two: push the farther (selects, not branches), enter the nearer
-                const bool second_first = !ANY && nr[c2] < nr[c];
+                const bool second_first = !ANY && s.near_first && nr[c2] < nr[c];
                 const int n_c = second_first ? c2 : c, f_c = second_first ? c : c2;
                 st_code[sp] = node.child[f_c];
                 st_near[sp] = nr[f_c];
@@ -842,7 +844,7 @@ void trace_range(const Scene& s, const Rays& rays, int64_t begin, int64_t end, f
                 const float dist = nr[c];
                 if (code >= 0) prefetch_node(nodes + code);
                 int j = sp++;
-                if (!ANY) {
+                if (!ANY && s.near_first) {
                   while (j > base && st_near[j - 1] < dist) {
                     st_near[j] = st_near[j - 1];
                     st_code[j] = st_code[j - 1];
@@ -994,7 +996,7 @@ void trace_interleaved(const Scene& s, const Rays& rays, int64_t begin, int64_t 
               const int32_t code = node.child[c];
               const float dist = nr[c];
               int j = L.sp++;
-              if (!ANY) {
+              if (!ANY && s.near_first) {
                 while (j > base && st_near[j - 1] < dist) {
                   st_near[j] = st_near[j - 1];
                   st_code[j] = st_code[j - 1];
@@ -1055,10 +1057,16 @@ void dispatch_width(const Scene& s, const Rays& rays, int64_t b, int64_t e, floa
     } else {
       trace_range<8, ANY, SPHERES>(s, rays, b, e, t, id, uv, occ);
     }
+  } else if (s.width == 4) {
+    if (s.interleave >= 4) {
+      trace_interleaved<4, ANY, SPHERES, 8>(s, rays, b, e, t, id, uv, occ);
+    } else {
+      trace_range<4, ANY, SPHERES>(s, rays, b, e, t, id, uv, occ);
+    }
   } else if (s.interleave >= 4) {
-    trace_interleaved<4, ANY, SPHERES, 8>(s, rays, b, e, t, id, uv, occ);
+    trace_interleaved<2, ANY, SPHERES, 8>(s, rays, b, e, t, id, uv, occ);
   } else {
-    trace_range<4, ANY, SPHERES>(s, rays, b, e, t, id, uv, occ);
+    trace_range<2, ANY, SPHERES>(s, rays, b, e, t, id, uv, occ);
   }
 }
 
@@ -1178,6 +1186,12 @@ TRT_API int64_t trt_collapse(const float* bounds, const int64_t* first, const in
     *out_depth = c.max_depth;
     return c.used;
   }
+  if (width == 2) {
+    Collapser<2> c{bounds, first, count, static_cast<WideNode<2>*>(out_nodes)};
+    c.make(0, 1);
+    *out_depth = c.max_depth;
+    return c.used;
+  }
   Collapser<4> c{bounds, first, count, static_cast<WideNode<4>*>(out_nodes)};
   c.make(0, 1);
   *out_depth = c.max_depth;
@@ -1186,14 +1200,15 @@ TRT_API int64_t trt_collapse(const float* bounds, const int64_t* first, const in
 
 // Closest hit (any_hit == 0: t, prim id, uv) or occlusion (any_hit == 1: occ) of N rays; t_min and
 // t_max hold N values, or one (stride 0) shared by every ray. `interleave` rays are in flight per
-// thread (1, 4 or 8; the results do not depend on it).
+// thread (1, 4 or 8) and `near_first` orders the children of closest-hit queries; the results
+// depend on neither.
 TRT_API void trt_trace(const void* nodes, int width, int32_t root, const float* root_box, const float* prims,
                        const int64_t* kind, const int64_t* ids, int has_spheres, int stack_size, const float* O,
                        const float* D, const float* TMIN, int64_t tmin_stride, const float* TMAX, int64_t tmax_stride,
-                       int64_t N, int any_hit, int interleave, float* out_t, int64_t* out_id, float* out_uv,
-                       uint8_t* out_occ, int threads) {
+                       int64_t N, int any_hit, int interleave, int near_first, float* out_t, int64_t* out_id,
+                       float* out_uv, uint8_t* out_occ, int threads) {
   if (N <= 0) return;
-  Scene s{nodes, width, root, root_box, prims, kind, ids, has_spheres != 0, stack_size, interleave};
+  Scene s{nodes, width, root, root_box, prims, kind, ids, has_spheres != 0, stack_size, interleave, near_first != 0};
   Rays rays{O, D, TMIN, TMAX, tmin_stride, tmax_stride};
   const int64_t chunk = 256;
   const int64_t chunks = (N + chunk - 1) / chunk;

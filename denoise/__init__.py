@@ -1,10 +1,11 @@
 """Denoising of 1-spp renders with G-buffers: SVGF, its parts, baselines and metrics (torch + kornia only).
 
-The package reads frames through the renderer's G-buffer channel contract (:mod:`denoise.frames`: ``color``,
+The package reads frames through the renderer's G-buffer channel contract (:mod:`torchrt.channels`: ``color``,
 ``albedo``, ``normal``, ``depth``, ``mesh_id``, ``emission``, ``motion``, ... as ``(B, C, H, W)`` tensors), so it works
-on the output of any renderer and never imports torchrt. One concept per module:
+on the output of any renderer. Of torchrt it imports only that contract module (frame validation, emission split,
+albedo (de)modulation, luminance), and, in the evaluation script and the study hook, torchrt's public API. One concept
+per module:
 
-- :mod:`denoise.frames`: frame validation, emission split and albedo (de)modulation;
 - :mod:`denoise.reprojection`: backward reprojection by motion vectors with per-tap consistency tests;
 - :mod:`denoise.variance`: temporal accumulation of colour and luminance moments, the variance estimate;
 - :mod:`denoise.guides` and :mod:`denoise.filters`: edge-stopping weights, the a-trous wavelet filter and a
@@ -24,7 +25,6 @@ from denoise.filters import (
     variance_bilateral,
     variance_sigma,
 )
-from denoise.frames import CHANNELS, Frame, check_frame, demodulate, demodulate_frame, remodulate, remodulate_frame
 from denoise.guides import Guides, make_guides
 from denoise.metrics import flip, psnr, relmse, ssim, temporal_error, to_srgb
 from denoise.reprojection import Reprojection, bilinear_taps, pixel_centers, reproject, warp
@@ -38,6 +38,7 @@ from denoise.variance import (
     spatial_variance,
     temporal_variance,
 )
+from torchrt.channels import CHANNELS, Frame, check_frame, demodulate, demodulate_frame, remodulate, remodulate_frame
 
 __all__ = [
     "CHANNELS",

@@ -31,11 +31,11 @@ from typing import Protocol
 import torch
 
 from denoise.filters import atrous, bilateral_guide, variance_bilateral
-from denoise.frames import Frame, check_frame, demodulate_frame, remodulate_frame
 from denoise.guides import make_guides, unit_vectors
 from denoise.reprojection import reproject
 from denoise.svgf import SVGFParams, SVGFState, svgf
 from denoise.variance import accumulate, luminance_moments, spatial_variance
+from torchrt.channels import Frame, check_frame, demodulate_frame, remodulate_frame
 
 __all__ = [
     "METHODS",

@@ -36,8 +36,8 @@ from typing import Any
 import torch
 
 from denoise.baselines import METHODS, make_method
-from denoise.frames import Frame, check_frame
 from denoise.metrics import flip, psnr, relmse, ssim, temporal_error
+from torchrt.channels import Frame, check_frame
 
 __all__ = ["MethodResult", "evaluate", "load_exr_sequence", "main", "write_report"]
 

@@ -2,7 +2,7 @@
 
 One call of :func:`svgf` denoises one frame (Schied et al. 2017, Fig. 2):
 
-1. *Demodulate*: subtract the emission of the first hit, divide by the albedo (:mod:`denoise.frames`).
+1. *Demodulate*: subtract the emission of the first hit, divide by the albedo (:mod:`torchrt.channels`).
 2. *Reproject* the previous colour history and moments along the motion vectors, testing each bilinear tap for
    depth, normal and mesh-id consistency (:mod:`denoise.reprojection`).
 3. *Accumulate* colour and luminance moments temporally (exponential moving average) (:mod:`denoise.variance`).
@@ -29,10 +29,10 @@ from dataclasses import dataclass
 import torch
 
 from denoise.filters import atrous_step
-from denoise.frames import Frame, check_frame, demodulate_frame, remodulate_frame
 from denoise.guides import make_guides
 from denoise.reprojection import reproject
 from denoise.variance import accumulate, estimate_variance, luminance_moments
+from torchrt.channels import Frame, check_frame, demodulate_frame, remodulate_frame
 
 __all__ = ["SVGFParams", "SVGFState", "svgf"]
 
@@ -140,7 +140,7 @@ def svgf(
         ``(color, state)``: the ``(B, 3, H, W)`` denoised radiance and the state for the next frame.
 
     Raises:
-        ValueError: the frame breaks the channel contract (:func:`~denoise.frames.check_frame`), or the state has
+        ValueError: the frame breaks the channel contract (:func:`~torchrt.channels.check_frame`), or the state has
             another batch or size than the frame.
 
     References:

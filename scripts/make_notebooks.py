@@ -15,7 +15,7 @@ import matplotlib.pyplot as plt
 import torch
 
 import torchrt
-from torchrt.render import render
+from torchrt.rendering import render
 from torchrt.scene.builtin import load_builtin
 
 QUICK = os.environ.get("TORCHRT_QUICK", "0") == "1"
@@ -201,7 +201,7 @@ for a in ax: a.set_xticks([]); a.set_yticks([])""",
     ("md", "## L10: where adaptive sampling puts the samples"),
     (
         "code",
-        """from torchrt.adaptive import AdaptiveOptions
+        """from torchrt.film.adaptive import AdaptiveOptions
 
 scene = load_builtin("glossy_envmap", resolution=RES)
 passes = []
@@ -277,7 +277,7 @@ show(last["depth"].clamp(max=20), ax[0, 3], "depth", "magma")
 show(last["emission"], ax[1, 0], "emission (kept out of the filters)")
 show(last["motion"].norm(dim=1, keepdim=True), ax[1, 1], "|motion| (pixels)", "viridis")
 show(last["mesh_id"], ax[1, 2], "mesh id", "tab20")
-show(torchrt.sequence.irradiance(last), ax[1, 3], "demodulated irradiance")""",
+show(torchrt.execution.sequence.irradiance(last), ax[1, 3], "demodulated irradiance")""",
     ),
     ("md", "## SVGF stage by stage: history length, variance, output"),
     (

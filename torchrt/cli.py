@@ -42,8 +42,8 @@ def _parse_resolution(text: str | None) -> tuple[int, int] | None:
 
 
 def _load(scene_arg: str, resolution: tuple[int, int] | None, overrides: dict[str, Any], device: str, frame: int = 0):
-    from torchrt.demo import demo_scene, mesh_scene
     from torchrt.scene.builtin import builtin_names, load_builtin
+    from torchrt.scene.demo import demo_scene, mesh_scene
     from torchrt.scene.loader import load_scene
     from torchrt.scene.scene import SceneError
 
@@ -91,7 +91,7 @@ def _parse_frames(text: str, count: int, where: str) -> range:
 def _render_frames(args: argparse.Namespace, scene: Any, spp: int, integrator: str, seed: int, options: dict) -> int:
     """``torchrt render SCENE --frames a:b -o DIR``: one EXR per frame, on this process or on Ray."""
     from torchrt.execution import get_backend
-    from torchrt.sequence import render_sequence
+    from torchrt.execution.sequence import render_sequence
 
     if Path(args.scene).suffix.lower() not in SCENE_SUFFIXES:
         raise ValueError(f"--frames needs a scene file ({' '.join(SCENE_SUFFIXES)}), got {args.scene!r}")
@@ -121,7 +121,8 @@ def _render_frames(args: argparse.Namespace, scene: Any, spp: int, integrator: s
 
 def _render(args: argparse.Namespace) -> int:
 
-    from torchrt.render import INTEGRATORS, render
+    from torchrt.integrators import integrator_names
+    from torchrt.rendering import render
 
     out_path: Path | None = args.output
     if out_path and args.frames is None and out_path.suffix.lower() not in (".png", ".exr"):
@@ -130,7 +131,7 @@ def _render(args: argparse.Namespace) -> int:
     opts = getattr(scene, "render_options", {}) or {}
     spp = args.spp or opts.get("spp", 4)
     integrator = args.integrator or opts.get("integrator", "eyelight")
-    if integrator not in INTEGRATORS:
+    if integrator not in integrator_names():
         warnings.warn(
             f"{args.scene}: integrator {integrator!r} does not exist in this version; rendering with 'eyelight'",
             stacklevel=1,
@@ -152,8 +153,8 @@ def _render(args: argparse.Namespace) -> int:
         options = {k: v for k, v in chosen.items() if v is not None}
     if args.frames is not None:
         return _render_frames(args, scene, spp, integrator, seed, options)
-    from torchrt.adaptive import AdaptiveOptions
-    from torchrt.render import RenderInterrupted
+    from torchrt.film.adaptive import AdaptiveOptions
+    from torchrt.rendering import RenderInterrupted
 
     adaptive = None
     if args.adaptive == "quality":
@@ -260,11 +261,12 @@ def _study(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``torchrt`` command."""
-    from torchrt.adaptive import ADAPTIVE_MODES
+    from torchrt.film.adaptive import ADAPTIVE_MODES
+    from torchrt.integrators import integrator_names
     from torchrt.integrators.path import STRATEGIES
     from torchrt.lights.lightset import SPHERE_SAMPLING
     from torchrt.lights.selection import LIGHT_SAMPLERS
-    from torchrt.render import INTEGRATORS, SAMPLERS
+    from torchrt.rendering import SAMPLERS
     from torchrt.scene.scene import ACCELS
 
     ap = argparse.ArgumentParser(prog="torchrt", description="A path tracer in PyTorch tensor code.")
@@ -278,7 +280,9 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--png-channel", default="color", help="channel shown in the PNG (1-channel ones in false colour)")
     r.add_argument("--exposure", type=float, default=0.0, help="PNG exposure in stops")
     r.add_argument("--spp", type=int, help="samples per pixel (default: the scene's, else 4)")
-    r.add_argument("--integrator", choices=INTEGRATORS, help="default: the scene's when it exists, else eyelight")
+    r.add_argument(
+        "--integrator", choices=integrator_names(), help="default: the scene's when it exists, else eyelight"
+    )
     r.add_argument("--sampler", default="independent", choices=SAMPLERS)
     r.add_argument("--max-depth", type=int, help="path tracer: longest path (-1 unbounded; default: the scene's)")
     r.add_argument("--light-sampler", choices=LIGHT_SAMPLERS, help="path/direct: light selection (default power)")

@@ -11,7 +11,6 @@ direction agrees. ``run_study`` runs a selection; ``torchrt study`` prints the t
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import time
@@ -22,7 +21,8 @@ from pathlib import Path
 
 import torch
 
-from torchrt.render import render
+from torchrt.keys import describe, digest, file_digest
+from torchrt.rendering import render
 from torchrt.sampling.samplers import Sampler
 from torchrt.scene.builtin import SCENES_DIR, load_builtin
 
@@ -70,11 +70,11 @@ def reference(
     fields = {"scene": scene, "res": resolution, "spp": spp, **{k: str(v) for k, v in options.items()}}
     file = SCENES_DIR / f"{scene}.json"
     if file.is_file():  # an edited scene file must not be served a reference of its old self
-        fields["file"] = hashlib.sha1(file.read_bytes()).hexdigest()[:16]
+        fields["file"] = file_digest(file)
     if integrator != "ao":
         fields |= {"integrator": integrator, **{f"scene.{k}": str(v) for k, v in scene_options.items()}}
-    key = json.dumps(fields, sort_keys=True)
-    name = hashlib.sha1(key.encode()).hexdigest()[:16]
+    key = describe("study reference", fields)
+    name = digest("study reference", fields)
     path = Path(cache_dir or DEFAULT_CACHE) / f"{scene}-{name}.exr"
     if path.is_file():
         from torchrt.io.exr import read_exr
@@ -426,7 +426,7 @@ def _rel_mse(img: torch.Tensor, ref: torch.Tensor) -> float:
 
 def lesson_l9(quick: bool = False, cache_dir: Path | None = None) -> LessonResult:
     """L9: the per-pixel variance estimate at 4 spp (glossy bunny under the sky) against the true error."""
-    from torchrt.pooled import correlation
+    from torchrt.film.pooled import correlation
 
     t0 = time.perf_counter()
     res, ref_spp, seeds = _light_setup(quick)
@@ -449,7 +449,7 @@ def lesson_l9(quick: bool = False, cache_dir: Path | None = None) -> LessonResul
 
 def lesson_l10(quick: bool = False, cache_dir: Path | None = None) -> LessonResult:
     """L10: adaptive (budget-driven) vs uniform spp at equal total samples; quality-driven savings."""
-    from torchrt.adaptive import AdaptiveOptions
+    from torchrt.film.adaptive import AdaptiveOptions
 
     t0 = time.perf_counter()
     res, ref_spp, seeds = _light_setup(quick)
@@ -487,7 +487,7 @@ def lesson_l11(quick: bool = False, cache_dir: Path | None = None) -> LessonResu
     The expected squared error of a pixel is estimated, for each render, from the other renders
     (leave one out), so that neither estimate is scored against its own noise.
     """
-    from torchrt.pooled import correlation, pooled_variance
+    from torchrt.film.pooled import correlation, pooled_variance
 
     t0 = time.perf_counter()
     res, ref_spp, seeds = _light_setup(quick)

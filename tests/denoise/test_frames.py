@@ -81,7 +81,7 @@ def test_position_may_be_inf_only_on_background(scene):
 def test_integer_mesh_id_is_accepted_and_unknown_channels_ignored(scene):
     frame, _ = scene(0, size=8)
     frame["mesh_id"] = frame["mesh_id"].long()
-    frame["relative_variance"] = torch.zeros(1, 7, 2, 2)
+    frame["my_aov"] = torch.zeros(1, 7, 2, 2)  # a name outside the contract
     check_frame(frame)
 
 

@@ -18,7 +18,7 @@ from torchrt.execution import (
     render_passes,
     split_samples,
 )
-from torchrt.render import merge_samples
+from torchrt.rendering import merge_samples
 
 ray = pytest.importorskip("ray")
 pytestmark = pytest.mark.ray

@@ -21,7 +21,7 @@ def _passes(gen: torch.Generator, pixels: int, passes: int, scale: float = 1.0, 
 
 
 def test_mean_and_variance_equal_numpy_across_many_passes(gen: torch.Generator) -> None:
-    film = Film(4, 3)
+    film = Film(3, 4)
     all_pix, all_vals = [], []
     for pix, idx, vals in _passes(gen, 12, 40, scale=2.0, offset=0.5):
         film.add(pix, idx, vals)
@@ -38,7 +38,7 @@ def test_mean_and_variance_equal_numpy_across_many_passes(gen: torch.Generator) 
 
 
 def test_merging_films_equals_one_film(gen: torch.Generator) -> None:
-    a, b, both = Film(3, 2), Film(3, 2), Film(3, 2)
+    a, b, both = Film(2, 3), Film(2, 3), Film(2, 3)
     for k, (pix, idx, vals) in enumerate(_passes(gen, 6, 20)):
         (a if k % 2 else b).add(pix, idx, vals)
         both.add(pix, idx, vals)
@@ -72,7 +72,7 @@ def test_half_buffers_estimate_the_error_without_a_reference(gen: torch.Generato
 
 
 def test_non_finite_samples_are_refused_and_nothing_is_merged() -> None:
-    film = Film(2, 1, channels=1)
+    film = Film(1, 2, channels=1)
     film.add(torch.tensor([0]), torch.tensor([0]), torch.tensor([[1.0]]))
     with pytest.raises(ValueError, match="non-finite"):
         film.add(torch.tensor([0, 1]), torch.tensor([1, 0]), torch.tensor([[float("nan")], [2.0]]))
@@ -86,4 +86,4 @@ def test_bad_shapes_are_named() -> None:
     with pytest.raises(ValueError, match=r"pixel indices must lie in \[0, 4\)"):
         film.add(torch.tensor([4]), torch.tensor([0]), torch.zeros(1, 3))
     with pytest.raises(ValueError, match="positive"):
-        Film(0, 2)
+        Film(2, 0)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from torchrt.fireflies import CascadedFilm, cascade_split, clamp_samples, luminance, reject_outliers
+from torchrt.film.fireflies import CascadedFilm, cascade_split, clamp_samples, luminance, reject_outliers
 
 P_FIREFLY, FIREFLY = 1e-3, 1000.0
 TRUE_MEAN = (1 - P_FIREFLY) * 1.0 + P_FIREFLY * FIREFLY
@@ -19,7 +19,7 @@ INLIER_MEAN = (1 - P_FIREFLY) * 1.0
 
 def _outlier_film(gen: torch.Generator, width: int, height: int, spp: int) -> CascadedFilm:
     """A film of ``spp`` samples per pixel from the outlier model, added in passes of at most 256 spp."""
-    film = CascadedFilm(width, height)
+    film = CascadedFilm(height, width)
     p = width * height
     left = spp
     while left:
@@ -90,7 +90,7 @@ def test_split_weights_match_the_paper_and_bound_each_cascade() -> None:
 
 def test_cascades_sum_to_the_plain_sum(gen: torch.Generator) -> None:
     """Samples over ten decades (some beyond the top cascade), coloured, in several passes."""
-    film = CascadedFilm(5, 4, base=8.0, count=6, min_value=0.5)
+    film = CascadedFilm(4, 5, base=8.0, count=6, min_value=0.5)
     total = torch.zeros(20, 3, dtype=torch.float64)
     for _ in range(5):
         n = 400
@@ -202,18 +202,18 @@ def test_isolated_fireflies_are_rejected_and_common_ones_kept(gen: torch.Generat
 
 def test_density_film_equals_rejecting_samples_then_averaging() -> None:
     """The streaming DensityFilm gives the mean of the samples reject_outliers keeps, added in any split."""
-    from torchrt.fireflies import DensityFilm
+    from torchrt.film.fireflies import DensityFilm
 
     g = torch.Generator().manual_seed(0)
     w, h = 7, 5
     pix = torch.randint(0, w * h, (3000,), generator=g)
     v = torch.rand(3000, 3, generator=g, dtype=torch.float64) * 2
     v[torch.rand(3000, generator=g) < 0.02] *= 300
-    keep = reject_outliers(pix, v, w, h)
+    keep = reject_outliers(pix, v, h, w)
     assert 0 < int((~keep).sum()) < 60
     count = torch.bincount(pix, minlength=w * h).clamp(min=1)[:, None]
     expected = torch.zeros(w * h, 3, dtype=torch.float64).index_add_(0, pix[keep], v[keep]) / count
-    film = DensityFilm(w, h)
+    film = DensityFilm(h, w)
     film.add(pix[:1000], v[:1000])
     film.add(pix[1000:], v[1000:])
     assert torch.allclose(film.estimate(), expected, rtol=1e-12, atol=1e-12)

@@ -12,7 +12,7 @@ import pytest
 import torch
 from scipy import stats
 
-from torchrt.pooled import correlation, pooled_variance
+from torchrt.film.pooled import correlation, pooled_variance
 
 H, W = 12, 16
 

@@ -6,9 +6,9 @@ import pytest
 import torch
 
 from torchrt import render
-from torchrt.adaptive import AdaptiveOptions, plan_budget
 from torchrt.camera import PerspectiveCamera
-from torchrt.render import RenderInterrupted
+from torchrt.film.adaptive import AdaptiveOptions, plan_budget
+from torchrt.rendering import RenderInterrupted
 from torchrt.scene import Scene
 from torchrt.scene.specs import parse_emitter, parse_material
 

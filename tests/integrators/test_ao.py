@@ -5,7 +5,7 @@ import torch
 
 from torchrt import Scene
 from torchrt.camera import PerspectiveCamera
-from torchrt.render import render
+from torchrt.rendering import render
 from torchrt.scene.builtin import load_builtin
 
 

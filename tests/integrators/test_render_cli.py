@@ -5,11 +5,11 @@ import zlib
 import pytest
 import torch
 
+from torchrt.channels import RenderOutput
 from torchrt.cli import main
-from torchrt.demo import demo_scene
-from torchrt.integrators.output import RenderOutput
 from torchrt.io.png import write_png
-from torchrt.render import render
+from torchrt.rendering import render
+from torchrt.scene.demo import demo_scene
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 import torchrt
-from torchrt.render import merge_samples, render_samples
+from torchrt.rendering import merge_samples, render_samples
 
 
 @pytest.fixture(scope="module")

@@ -4,9 +4,9 @@ import pytest
 import torch
 
 import torchrt
+from torchrt.channels import RenderOutput
 from torchrt.cli import main
-from torchrt.integrators.output import RenderOutput
-from torchrt.sequence import irradiance
+from torchrt.execution.sequence import irradiance
 
 SCENE = "scenes/animated_room.json"
 SMALL = {"resolution": [24, 16]}

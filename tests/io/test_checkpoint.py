@@ -10,10 +10,10 @@ import OpenEXR
 import pytest
 import torch
 
-import torchrt.io.checkpoint as ckpt
+import torchrt.film.checkpoint as ckpt
 from torchrt.film import Film, PixelStats
+from torchrt.film.checkpoint import CHECKPOINT_ATTR, load_checkpoint, save_checkpoint
 from torchrt.io import read_exr, read_exr_metadata, write_exr
-from torchrt.io.checkpoint import CHECKPOINT_ATTR, load_checkpoint, save_checkpoint
 
 W, H, C = 5, 4, 3
 P = W * H
@@ -41,7 +41,7 @@ def random_f64(gen: torch.Generator, *shape: int) -> torch.Tensor:
 
 
 def sampled_film(gen: torch.Generator, w: int = W, h: int = H, c: int = C, passes: int = 6) -> Film:
-    film = Film(w, h, c)
+    film = Film(h, w, c)
     index = 0
     for _ in range(passes):
         n = int(torch.randint(1, 50, (1,), generator=gen))
@@ -53,7 +53,7 @@ def sampled_film(gen: torch.Generator, w: int = W, h: int = H, c: int = C, passe
 
 def special_film(gen: torch.Generator, w: int = W, h: int = H, c: int = C) -> Film:
     """A film whose buffers hold random float64 bit patterns: subnormals, -0.0, huge values."""
-    film = Film(w, h, c)
+    film = Film(h, w, c)
     for buffer in BUFFERS:
         count = random_f64(gen, w * h).abs()
         setattr(film, buffer, PixelStats(count, random_f64(gen, w * h, c), random_f64(gen, w * h, c)))
@@ -91,7 +91,7 @@ def test_round_trip_special_values_bit_exact(tmp_path, gen):
     }  # fmt: skip
     path = save_checkpoint(tmp_path / "ck.exr", film, state)
     assert path == tmp_path / "ck.exr"
-    back, back_state = load_checkpoint(path, expect=(W, H, C))
+    back, back_state = load_checkpoint(path, expect=(H, W, C))
     assert_films_identical(film, back)
     assert list(back_state) == list(state)
     assert back_state["next_index"].dtype == torch.int64
@@ -111,13 +111,13 @@ def test_round_trip_of_a_sampled_film_and_resume_is_bit_identical(tmp_path, gen)
         passes.append((torch.randint(0, P, (n,), generator=gen), torch.arange(index, index + n),
                        torch.randn(n, C, generator=gen, dtype=torch.float64)))  # fmt: skip
         index += n
-    full = Film(W, H, C)
+    full = Film(H, W, C)
     for p in passes:
         full.add(*p)
-    part = Film(W, H, C)
+    part = Film(H, W, C)
     for p in passes[:3]:
         part.add(*p)
-    resumed, state = load_checkpoint(save_checkpoint(tmp_path / "ck.exr", part, {"passes": 3}), expect=(W, H, C))
+    resumed, state = load_checkpoint(save_checkpoint(tmp_path / "ck.exr", part, {"passes": 3}), expect=(H, W, C))
     assert_films_identical(part, resumed)
     for p in passes[state["passes"] :]:
         resumed.add(*p)
@@ -127,13 +127,13 @@ def test_round_trip_of_a_sampled_film_and_resume_is_bit_identical(tmp_path, gen)
 @pytest.mark.parametrize(("w", "h", "c"), [(1, 1, 1), (3, 2, 2), (2, 3, 5), (7, 1, 3)])
 def test_round_trip_sizes_and_channel_counts(tmp_path, gen, w, h, c):
     film = special_film(gen, w, h, c)
-    back, state = load_checkpoint(save_checkpoint(tmp_path / "ck.exr", film, {}), expect=(w, h, c))
+    back, state = load_checkpoint(save_checkpoint(tmp_path / "ck.exr", film, {}), expect=(h, w, c))
     assert_films_identical(film, back)
     assert state == {}
 
 
 def test_empty_film_round_trip(tmp_path):
-    film = Film(3, 2)
+    film = Film(2, 3)
     back, _ = load_checkpoint(save_checkpoint(tmp_path / "e.exr", film, {"spp": 0}))
     assert_films_identical(film, back)
 
@@ -148,7 +148,7 @@ def test_state_tensor_dtypes_and_shapes_round_trip(tmp_path, gen):
         "i64": torch.randint(-(2**62), 2**62, (P, 7), generator=gen),
         "seed": 3,
     }
-    _, back = load_checkpoint(save_checkpoint(tmp_path / "s.exr", Film(W, H), state))
+    _, back = load_checkpoint(save_checkpoint(tmp_path / "s.exr", Film(H, W), state))
     assert list(back) == list(state)
     for key, value in state.items():
         if isinstance(value, torch.Tensor):
@@ -268,7 +268,7 @@ def test_non_serialisable_state_leaves_the_old_checkpoint(tmp_path, gen):
     path = save_checkpoint(tmp_path / "ck.exr", film, {"spp": 1})
     before = path.read_bytes()
     with pytest.raises(TypeError, match=r"checkpoint state is not JSON-serialisable.*object"):
-        save_checkpoint(path, Film(W, H), {"spp": 2, "options": {"callback": object()}})
+        save_checkpoint(path, Film(H, W), {"spp": 2, "options": {"callback": object()}})
     assert path.read_bytes() == before
     assert files_in(tmp_path) == ["ck.exr"]
     back, state = load_checkpoint(path)
@@ -371,16 +371,16 @@ def test_expect_mismatch(tmp_path, gen):
     path = save_checkpoint(tmp_path / "ck.exr", sampled_film(gen), {})
     pattern = re.escape(str(path)) + r": the checkpoint's film is 5x4 with 3 channels, but 8x4 with 3 channels is"
     with pytest.raises(ValueError, match=pattern):
-        load_checkpoint(path, expect=(8, 4, 3))
+        load_checkpoint(path, expect=(4, 8, 3))
     with pytest.raises(ValueError, match="5x4 with 3 channels, but 5x4 with 1 channels"):
-        load_checkpoint(path, expect=(5, 4, 1))
-    with pytest.raises(TypeError, match=r"expect must be \(width, height, channels\)"):
+        load_checkpoint(path, expect=(4, 5, 1))
+    with pytest.raises(TypeError, match=r"expect must be \(height, width, channels\)"):
         load_checkpoint(path, expect=(5, 4))
-    load_checkpoint(path, expect=(W, H, C))
+    load_checkpoint(path, expect=(H, W, C))
 
 
 def test_bad_state_and_film(tmp_path):
-    film = Film(W, H)
+    film = Film(H, W)
     with pytest.raises(ValueError, match=r"state\['rng'\] is a tensor of shape \[4\]; only per-pixel tensors"):
         save_checkpoint(tmp_path / "x.exr", film, {"rng": torch.zeros(4, dtype=torch.int64)})
     with pytest.raises(TypeError, match=r"state\['z'\] has dtype torch.complex64"):

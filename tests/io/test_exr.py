@@ -9,7 +9,7 @@ import OpenEXR
 import pytest
 import torch
 
-from torchrt.integrators.output import CHANNELS, RenderOutput
+from torchrt.channels import CHANNELS, RenderOutput
 from torchrt.io import EXR_CHANNELS, read_exr, read_exr_metadata, write_exr
 
 H, W = 7, 5

@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from torchrt import SceneError
-from torchrt.render import render
+from torchrt.rendering import render
 from torchrt.scene.builtin import builtin_names, load_builtin
 
 

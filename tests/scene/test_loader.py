@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from torchrt import SceneError, load_scene
-from torchrt.render import render
+from torchrt.rendering import render
 from torchrt.scene.transforms import parse_transform, rotation
 
 ROOT = Path(__file__).resolve().parents[2]

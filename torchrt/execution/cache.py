@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import hashlib
 import os
 import re
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from torchrt.keys import digest
 
 __all__ = ["ResultCache", "function_name", "unit_key"]
 
@@ -29,8 +30,9 @@ def unit_key(item: object) -> str:
 class ResultCache:
     """Results of ``fn`` per unit, one ``torch.save`` file per unit under ``directory``.
 
-    A file is named by the unit (its ``name`` attribute when it has one) and a SHA-256 of
-    ``function_name(fn)`` and :func:`unit_key` of the unit, and holds that key beside the
+    A file is named by the unit (its ``name`` attribute when it has one) and a digest
+    (:func:`torchrt.keys.digest`) of ``function_name(fn)`` and :func:`unit_key` of the unit,
+    and holds that key beside the
     result, so a file written for another function or unit is never taken for this one. The key
     does not cover the ``shared`` object of :meth:`Backend.map <torchrt.execution.Backend.map>`
     nor the function's code: use one directory per scene and clear it when the code changes.
@@ -47,10 +49,9 @@ class ResultCache:
 
     def path(self, item: object) -> Path:
         """The file of ``item``'s result."""
-        digest = hashlib.sha256(self._key(item).encode()).hexdigest()[:20]
         name = getattr(item, "name", None)
         prefix = f"{name}_" if isinstance(name, str) and re.fullmatch(r"[\w.-]{1,80}", name) else ""
-        return self.directory / f"{prefix}{digest}.pt"
+        return self.directory / f"{prefix}{digest(self._key(item), length=20)}.pt"
 
     def load(self, item: object) -> Any:
         """The stored result of ``item``, or :data:`MISSING`."""

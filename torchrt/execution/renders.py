@@ -7,10 +7,11 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from torchrt.channels import RenderOutput
 from torchrt.execution.backends import Backend, get_backend
 from torchrt.execution.cache import unit_key
 from torchrt.execution.units import RenderUnit, render_block, render_frame, split_samples
-from torchrt.integrators.output import RenderOutput
+from torchrt.keys import digest
 from torchrt.scene.scene import Scene
 
 __all__ = ["frame_path", "render_frames", "render_passes"]
@@ -55,8 +56,8 @@ def render_passes(
 
     ``[0, spp)`` is split by :func:`~torchrt.execution.units.split_samples`; each range is one
     :class:`~torchrt.execution.units.RenderUnit` rendered by
-    :func:`~torchrt.render.render_samples`, and the blocks are merged by
-    :func:`~torchrt.render.merge_samples`, so the image is bit for bit that of
+    :func:`~torchrt.rendering.blocks.render_samples`, and the blocks are merged by
+    :func:`~torchrt.rendering.blocks.merge_samples`, so the image is bit for bit that of
     ``torchrt.render(scene, spp=spp, **render_kwargs)``. The scene is loaded (from a path) and
     built here, once, and travels to the workers as the backend's shared object (on Ray: once
     into the object store). Every block holds each sample's channels (17 float32 per sample and pixel
@@ -81,7 +82,7 @@ def render_passes(
             before any unit is sent).
         UnitError: a unit kept failing.
     """
-    from torchrt.render import _prepare, _render_args, merge_samples
+    from torchrt.rendering import block_shader, merge_samples
 
     _check_kwargs(render_kwargs, "render_passes")
     frame = int(render_kwargs.pop("frame", 0))
@@ -95,7 +96,7 @@ def render_passes(
         source = _source(scene)
         scene = load_scene(source, frame=frame, **(overrides or {}))
     ranges = split_samples(spp, passes)
-    _prepare(scene, *_render_args(int(spp), {**render_kwargs, "frame": frame})[0])  # refuse bad arguments here
+    block_shader(scene, int(spp), **render_kwargs, frame=frame)  # refuse bad arguments here, before any unit is sent
     scene.build()  # the BVH travels with the scene instead of being built by every worker
     units = [RenderUnit(source, frame, a, b, int(spp), dict(render_kwargs), dict(overrides or {})) for a, b in ranges]
     be, owned = _backend(backend)
@@ -113,9 +114,7 @@ def frame_path(out_dir: str | os.PathLike[str], frame: int) -> Path:
 
 
 def _unit_digest(unit: RenderUnit) -> str:
-    import hashlib
-
-    return hashlib.sha256(unit_key(unit).encode()).hexdigest()[:20]
+    return digest(unit_key(unit), length=20)
 
 
 def render_frames(

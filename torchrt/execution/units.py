@@ -14,8 +14,8 @@ from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from torchrt.integrators.output import RenderOutput
-    from torchrt.render import SampleBlock
+    from torchrt.channels import RenderOutput
+    from torchrt.rendering.blocks import SampleBlock
     from torchrt.scene.scene import Scene
 
 __all__ = ["RenderUnit", "render_block", "render_frame", "split_samples"]
@@ -83,13 +83,13 @@ def _scene_for(scene: Scene | None, unit: RenderUnit) -> Scene:
 
 
 def render_block(scene: Scene | None, unit: RenderUnit) -> SampleBlock:
-    """Render the unit's sample range unmerged (:func:`torchrt.render.render_samples`).
+    """Render the unit's sample range unmerged (:func:`torchrt.rendering.render_samples`).
 
     Args:
         scene: the loaded scene, or None to load ``unit.scene`` at ``unit.frame``.
         unit: the unit.
     """
-    from torchrt.render import render_samples
+    from torchrt.rendering import render_samples
 
     return render_samples(
         _scene_for(scene, unit), unit.start, unit.stop, spp=unit.spp, frame=unit.frame, **unit.options
@@ -104,7 +104,7 @@ def render_frame(scene: Scene | None, unit: RenderUnit) -> RenderOutput:
             each frame is a different scene, and a path is cheap to ship).
         unit: the unit; it must cover all samples (``start == 0``, ``stop == spp``).
     """
-    from torchrt.render import render
+    from torchrt.rendering import render
 
     if (unit.start, unit.stop) != (0, unit.spp):
         raise ValueError(f"a frame unit covers samples [0, {unit.spp}), got [{unit.start}, {unit.stop})")

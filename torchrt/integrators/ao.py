@@ -10,11 +10,14 @@ the cosine estimator has lower variance (lesson L1). Visibility is tested up to
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import torch
 
 from torchrt.geometry.frame import local_to_world
 from torchrt.geometry.offset import spawn_rays
+from torchrt.integrators.base import ShadingContext
+from torchrt.sampling.samplers import CAMERA_DIMENSIONS
 from torchrt.sampling.warps import (
     square_to_cosine_hemisphere,
     square_to_cosine_hemisphere_pdf,
@@ -23,9 +26,17 @@ from torchrt.sampling.warps import (
 )
 from torchrt.scene.scene import Scene
 
-__all__ = ["AO_SAMPLING", "shade_ao"]
+__all__ = ["AO_SAMPLING", "AmbientOcclusion", "check_ao_options", "shade_ao"]
 
 AO_SAMPLING = ("cosine", "uniform")
+
+
+def check_ao_options(max_distance: float, ao_sampling: str) -> None:
+    """Raise ValueError for an unknown ``ao_sampling`` or a ``max_distance`` that is not > 0."""
+    if ao_sampling not in AO_SAMPLING:
+        raise ValueError(f"unknown ao_sampling {ao_sampling!r}; available: {', '.join(AO_SAMPLING)}")
+    if not max_distance > 0:
+        raise ValueError(f"max_distance must be > 0, got {max_distance}")
 
 
 def shade_ao(
@@ -44,10 +55,7 @@ def shade_ao(
     Raises:
         ValueError: an unknown ``ao_sampling`` or a ``max_distance`` that is not > 0.
     """
-    if ao_sampling not in AO_SAMPLING:
-        raise ValueError(f"unknown ao_sampling {ao_sampling!r}; available: {', '.join(AO_SAMPLING)}")
-    if not max_distance > 0:
-        raise ValueError(f"max_distance must be > 0, got {max_distance}")
+    check_ao_options(max_distance, ao_sampling)
     hits = scene.trace(origin, direction)
     si = scene.interaction(origin, direction, hits)
     valid = si.valid
@@ -78,3 +86,25 @@ def shade_ao(
         "position": si.p,
         "mesh_id": si.shape_id[:, None].to(origin.dtype),
     }
+
+
+class AmbientOcclusion:
+    """The ``ao`` integrator: options ``max_distance`` (default inf) and ``ao_sampling`` (cosine or uniform)."""
+
+    name = "ao"
+    options: Mapping[str, object] = {"max_distance": math.inf, "ao_sampling": "cosine"}
+    splits_indirect = False
+
+    def prepare(self, scene: Scene, options: Mapping[str, object], spp: int, track_indirect: bool) -> dict:
+        """The options as given (checked here; the defaults are :func:`shade_ao`'s)."""
+        check_ao_options(float(options.get("max_distance", math.inf)), str(options.get("ao_sampling", "cosine")))  # type: ignore[arg-type]
+        return dict(options)
+
+    def shade(
+        self, ctx: ShadingContext, origins: torch.Tensor, directions: torch.Tensor, pixel: torch.Tensor,
+        index: torch.Tensor,
+    ) -> dict[str, torch.Tensor]:  # fmt: skip
+        """AO with the bounce's sample values from the render's sampler (the dimensions after the camera's)."""
+        u = ctx.sampler.get_2d(pixel, index, CAMERA_DIMENSIONS)
+        return shade_ao(ctx.scene, origins, directions, ctx.forward, u, **ctx.state)
+

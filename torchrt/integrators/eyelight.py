@@ -9,12 +9,16 @@ G-buffer channels (albedo, normal, depth, position, mesh id) come at no extra in
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from types import MappingProxyType
+
 import torch
 
 from torchrt.geometry.offset import spawn_rays
+from torchrt.integrators.base import ShadingContext
 from torchrt.scene.scene import Scene
 
-__all__ = ["PALETTE", "shade_eyelight"]
+__all__ = ["PALETTE", "EyeLight", "shade_eyelight"]
 
 PALETTE = torch.tensor(
     [[0.80, 0.80, 0.80], [0.85, 0.45, 0.30], [0.35, 0.55, 0.85], [0.45, 0.75, 0.40], [0.85, 0.75, 0.35],
@@ -76,3 +80,23 @@ def shape_radiance(scene: Scene) -> torch.Tensor:
         for e in (scene.shape_emitters[: max(len(scene.shape_names), 1)] or [None])
     ]
     return torch.stack(rows).float()
+
+
+class EyeLight:
+    """The ``eyelight`` preview integrator (no options)."""
+
+    name = "eyelight"
+    options: Mapping[str, object] = MappingProxyType({})
+    splits_indirect = False
+
+    def prepare(self, scene: Scene, options: object, spp: int, track_indirect: bool) -> None:
+        """Nothing to prepare."""
+        return None
+
+    def shade(
+        self, ctx: ShadingContext, origins: torch.Tensor, directions: torch.Tensor, pixel: torch.Tensor,
+        index: torch.Tensor,
+    ) -> dict[str, torch.Tensor]:  # fmt: skip
+        """:func:`shade_eyelight` of the camera rays."""
+        return shade_eyelight(ctx.scene, origins, directions, ctx.forward)
+

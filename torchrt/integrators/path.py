@@ -26,18 +26,20 @@ Sample dimensions per bounce (``BOUNCE_DIMENSIONS = 8``, starting after the came
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import torch
 
 from torchrt.geometry.frame import orthonormal_basis
 from torchrt.geometry.offset import spawn_rays, spawn_rays_to
+from torchrt.integrators.base import ShadingContext
 from torchrt.lights.lightset import LightSet
 from torchrt.materials.table import MaterialTable
 from torchrt.sampling.samplers import BOUNCE_DIMENSIONS, CAMERA_DIMENSIONS, Sampler
 from torchrt.scene.scene import Scene, SurfaceInteraction
 
-__all__ = ["STRATEGIES", "PathOptions", "shade_path"]
+__all__ = ["DEFAULT_LIGHT_SAMPLER", "STRATEGIES", "PathIntegrator", "PathOptions", "shade_path"]
 
 STRATEGIES = ("mis", "light", "bsdf")
 
@@ -260,3 +262,84 @@ def _gbuffer(
         "mesh_id": si.shape_id[:, None].to(origin.dtype),
         "emission": torch.nan_to_num(emission, nan=0.0, posinf=0.0),
     }
+
+
+#: Default light selection of the path tracers.
+DEFAULT_LIGHT_SAMPLER = "power"
+
+
+class PathIntegrator:
+    """The ``path`` integrator (and ``direct``: the same estimator at ``max_depth = 2``, as Mitsuba's).
+
+    Options (``render(**options)``): ``max_depth`` (default: the scene file's, else 8; -1
+    unbounded; not for ``direct``), ``rr_depth`` (5; not for ``direct``), ``strategy``
+    (:data:`STRATEGIES`), ``hide_emitters`` (False, True or ``"specular"``), ``light_sampler``
+    (``"uniform"`` | ``"power"`` | ``"bvh"``), ``sphere_sampling`` (``"cone"`` | ``"area"``),
+    ``regularize`` (0, or the GGX roughness given to delta lobes after a non-delta bounce,
+    shrinking as ``regularize * spp^(-1/4)``; lesson L16).
+    """
+
+    splits_indirect = True
+
+    def __init__(self, name: str = "path") -> None:
+        self.name = name
+        self.direct = name == "direct"
+        options: dict[str, object] = {
+            "max_depth": None, "rr_depth": 5, "strategy": "mis", "hide_emitters": False,
+            "light_sampler": DEFAULT_LIGHT_SAMPLER, "sphere_sampling": "cone", "regularize": 0.0,
+        }  # fmt: skip
+        if self.direct:
+            del options["max_depth"], options["rr_depth"]
+        self.options = options
+
+    def prepare(
+        self, scene: Scene, options: Mapping[str, object], spp: int, track_indirect: bool
+    ) -> tuple[LightSet, MaterialTable, PathOptions]:
+        """The scene's light set and material table (made once per scene version) and the :class:`PathOptions`.
+
+        Raises:
+            ValueError: an unknown light sampler, sphere sampling or strategy, a ``regularize``
+                outside [0, 1], a bad ``hide_emitters`` or ``max_depth``.
+        """
+        defaults = getattr(scene, "render_options", {}) or {}
+        light_sampler = str(options.get("light_sampler", DEFAULT_LIGHT_SAMPLER))
+        sphere_sampling = str(options.get("sphere_sampling", "cone"))
+        lights, table = scene.cached(
+            ("path", light_sampler, sphere_sampling),
+            lambda: (
+                LightSet(scene, light_sampler=light_sampler, sphere_sampling=sphere_sampling),
+                MaterialTable(scene.materials, device=scene.device),
+            ),
+        )
+        regularize = float(options.get("regularize", 0.0))  # type: ignore[arg-type]
+        if not 0.0 <= regularize <= 1.0:
+            raise ValueError(f"regularize must be in [0, 1] (a GGX roughness), got {regularize}")
+        if regularize > 0:
+            table = table.with_regularized(regularize * spp**-0.25)
+        if self.direct:
+            max_depth, rr_depth = 2, 1 << 30
+        else:
+            max_depth = int(options.get("max_depth", defaults.get("max_depth", 8)))  # type: ignore[arg-type]
+            rr_depth = int(options.get("rr_depth", 5))  # type: ignore[arg-type]
+        hide = options.get("hide_emitters", False)
+        if hide not in (False, True, "specular"):
+            raise ValueError(f"hide_emitters must be False, True or 'specular', got {hide!r}")
+        popts = PathOptions(
+            max_depth=max_depth,
+            rr_depth=rr_depth,
+            strategy=str(options.get("strategy", "mis")),
+            hide_emitters=bool(hide),
+            hide_specular_emitters=hide == "specular",
+            regularize=regularize * spp**-0.25,
+            track_indirect=track_indirect,
+        )
+        return lights, table, popts
+
+    def shade(
+        self, ctx: ShadingContext, origins: torch.Tensor, directions: torch.Tensor, pixel: torch.Tensor,
+        index: torch.Tensor,
+    ) -> dict[str, torch.Tensor]:  # fmt: skip
+        """:func:`shade_path` with the prepared light set, material table and options."""
+        lights, table, popts = ctx.state
+        return shade_path(ctx.scene, lights, table, origins, directions, ctx.forward, pixel, index, ctx.sampler, popts)
+

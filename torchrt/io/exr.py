@@ -1,6 +1,6 @@
 """Multi-layer OpenEXR files of render outputs: every channel as 32-bit float, ZIP-compressed (lossless).
 
-Channel naming (the EXR channel names of each :data:`~torchrt.integrators.output.CHANNELS` entry):
+Channel naming (the EXR channel names of each :data:`~torchrt.channels.CHANNELS` entry):
 
 =============  ======================================================
 channel        EXR channels
@@ -54,7 +54,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from torchrt.integrators.output import CHANNELS
+from torchrt.channels import CHANNELS
 
 __all__ = ["EXR_CHANNELS", "read_exr", "read_exr_metadata", "write_exr"]
 
@@ -207,8 +207,8 @@ def write_exr(
     Args:
         path: output file; parent folders are created, an existing file is replaced.
         output: channel name to a (1,C,H,W) or (C,H,W) floating-point tensor, e.g. a
-            :class:`~torchrt.integrators.output.RenderOutput`. Known names must have the widths of
-            :data:`~torchrt.integrators.output.CHANNELS`; other names may have 1 to 4 channels.
+            :class:`~torchrt.channels.RenderOutput`. Known names must have the widths of
+            :data:`~torchrt.channels.CHANNELS`; other names may have 1 to 4 channels.
             Float64 is rounded to float32; NaN and inf are stored as they are.
         metadata: header attributes (``spp``, ``seed``, ``sampler``, ...): ``str``, ``int``
             (32-bit) or ``float`` (stored as double).
@@ -310,7 +310,7 @@ def read_exr(path: str | os.PathLike[str]) -> dict[str, torch.Tensor]:
         path: the EXR file.
 
     Returns:
-        Channel name to tensor: known channels first in :data:`~torchrt.integrators.output.CHANNELS`
+        Channel name to tensor: known channels first in :data:`~torchrt.channels.CHANNELS`
         order, then any others in the file's order, then the exact 64-bit channels declared in
         the header, as (1,C,H,W) float64 / int64, in the order written. Values are bit-exact for
         FLOAT files and for exact channels.

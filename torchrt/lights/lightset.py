@@ -100,12 +100,12 @@ class LightSet:
             raise ValueError(f"unknown light_sampler {light_sampler!r}; available: {', '.join(LIGHT_SAMPLERS)}")
         if sphere_sampling not in SPHERE_SAMPLING:
             raise ValueError(f"unknown sphere_sampling {sphere_sampling!r}; available: {', '.join(SPHERE_SAMPLING)}")
-        scene._ready()
+        prims = scene.primitives()
         self.sphere_sampling = sphere_sampling
         self.device, dtype = scene.device, scene.dtype
         kw = {"device": self.device, "dtype": dtype}
-        num_tri = scene._tri.shape[0]
-        prim_shape = scene._prim_shape
+        num_tri = prims.num_triangles
+        prim_shape = prims.prim_shape
         emit = [e for e in scene.shape_emitters]
         radiance_of_shape = torch.stack(
             [e.params["radiance"].to(**kw) if e is not None else torch.zeros(3, **kw) for e in emit]
@@ -114,10 +114,10 @@ class LightSet:
         prim_emissive = emissive_shape[prim_shape] if prim_shape.numel() else torch.zeros(0, dtype=torch.bool)
         tri_ids = prim_emissive[:num_tri].nonzero().flatten()
         sph_prims = prim_emissive[num_tri:].nonzero().flatten()
-        self.tri = scene._tri[tri_ids]  # (T,3,3)
+        self.tri = prims.triangles[tri_ids]  # (T,3,3)
         self.tri_radiance = radiance_of_shape[prim_shape[tri_ids]]
-        self.sph_center = scene._sph_c[sph_prims]
-        self.sph_radius = scene._sph_r[sph_prims]
+        self.sph_center = prims.sphere_center[sph_prims]
+        self.sph_radius = prims.sphere_radius[sph_prims]
         self.sph_radiance = radiance_of_shape[prim_shape[num_tri + sph_prims]]
         points = [e for e in scene.emitters if e.type == "point"]
         self.pt_position = _stack([e.params["position"] for e in points], kw)

@@ -19,19 +19,20 @@ run and loads, and the tensor traversal otherwise.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import torch
 
-from torchrt._check import ShapeError, check_finite, check_shape
+from torchrt.checks import ShapeError, check_finite, check_shape
 from torchrt.geometry.bvh import DEFAULT_BINS, DEFAULT_LEAF_SIZE, build_bvh
+from torchrt.geometry.records import Hits, Rays
 from torchrt.geometry.spheres import sphere_uv
 from torchrt.geometry.traversal import TraversalData, traverse
-from torchrt.records import Hits, Rays
 
-__all__ = ["ACCELS", "Scene", "SceneError", "SurfaceInteraction", "default_accel"]
+__all__ = ["ACCELS", "Scene", "SceneError", "ScenePrimitives", "SurfaceInteraction", "default_accel"]
 
 #: Accelerator choices of :class:`Scene` (and of ``TORCHRT_ACCEL``).
 ACCELS = ("auto", "native", "tensor")
@@ -72,6 +73,32 @@ class SurfaceInteraction:
     ns: torch.Tensor
     shape_id: torch.Tensor
     valid: torch.Tensor
+
+
+@dataclass(frozen=True)
+class ScenePrimitives:
+    """The flattened primitives of a built scene, in the unified numbering of primitive ids.
+
+    Attributes:
+        triangles: (T,3,3) vertices of triangles ``0..T-1`` (degenerate ones included).
+        triangle_normals: (T,3,3) vertex normals (zeros where the mesh has none).
+        triangle_has_normals: (T,) bool, the mesh has vertex normals.
+        sphere_center: (S,3) centres of spheres ``T..T+S-1``.
+        sphere_radius: (S,) their radii.
+        prim_shape: (T+S,) int64 shape id of every primitive.
+    """
+
+    triangles: torch.Tensor
+    triangle_normals: torch.Tensor
+    triangle_has_normals: torch.Tensor
+    sphere_center: torch.Tensor
+    sphere_radius: torch.Tensor
+    prim_shape: torch.Tensor
+
+    @property
+    def num_triangles(self) -> int:
+        """Triangles ``T``."""
+        return int(self.triangles.shape[0])
 
 
 @dataclass(frozen=True)
@@ -126,12 +153,15 @@ class Scene:
         self._shapes: list[_Shape] = []
         self._data: TraversalData | None = None
         self._native: Any = None
+        self._version = 0
+        self._cache: dict[Any, Any] = {}
+        self._cache_version = -1
         self.camera: Any = None
         self.build_seconds = 0.0
         # Filled by load_scene; code-built scenes may pass material/emitter to add_mesh/add_sphere.
         self.materials: list[Any] = []
         self.shape_emitters: list[Any] = []
-        self.emitters: list[Any] = []
+        self._emitters: list[Any] = []
         self.render_options: dict[str, Any] = {}
         self.source: str | None = None
         self.frames, self.frame = 1, 0
@@ -185,7 +215,48 @@ class Scene:
         self.materials.append(material)
         self.shape_emitters.append(emitter)
         self._data = None
+        self.touch()
         return len(self._shapes) - 1
+
+    # ------------------------------------------------------------------ versions and derived data
+    @property
+    def version(self) -> int:
+        """A counter that grows with every change of shapes, emitters or accelerator (what caches key on)."""
+        return self._version
+
+    def touch(self) -> None:
+        """Mark the scene as changed (after editing ``materials`` or ``shape_emitters`` in place)."""
+        self._version += 1
+
+    @property
+    def emitters(self) -> list[Any]:
+        """The scene's emitters that are not shapes (point lights, environment maps)."""
+        return self._emitters
+
+    @emitters.setter
+    def emitters(self, value: list[Any]) -> None:
+        self._emitters = list(value)
+        self.touch()
+
+    def cached(self, key: Any, make: Callable[[], Any]) -> Any:
+        """A value derived from this scene, made by ``make()`` once per :attr:`version` and kept with the scene.
+
+        Integrators keep their light sets and material tables here, so that repeated renders of
+        an unchanged scene do not rebuild them, and a changed scene never sees stale ones.
+        """
+        if self._cache_version != self._version:
+            self._cache = {}
+            self._cache_version = self._version
+        if key not in self._cache:
+            self._cache[key] = make()
+        return self._cache[key]
+
+    def primitives(self) -> ScenePrimitives:
+        """The flattened triangles and spheres (building the scene if needed)."""
+        self._ready()
+        return ScenePrimitives(
+            self._tri, self._tri_normals, self._tri_has_normals, self._sph_c, self._sph_r, self._prim_shape
+        )
 
     def add_trimesh(self, mesh: Any, name: str | None = None, smooth: bool = True) -> int:
         """Add a ``trimesh.Trimesh`` (or load a mesh file through trimesh); returns its shape id.
@@ -312,6 +383,7 @@ class Scene:
             self.accel_request = accel
             self._data = None
             self._native = None
+            self.touch()
         return self
 
     def _resolve_accel(self) -> str:
@@ -474,7 +546,7 @@ class Scene:
                 ``TORCHRT_COMPILE``); the native kernel ignores it.
 
         Returns:
-            :class:`~torchrt.records.Hits` with ``t``, ``prim_id`` (-1 on a miss) and ``uv``
+            :class:`~torchrt.geometry.records.Hits` with ``t``, ``prim_id`` (-1 on a miss) and ``uv``
             (triangle barycentrics, or the sphere's ``(phi/2pi, theta/pi)``).
         """
         data = self._ready()
@@ -493,7 +565,7 @@ class Scene:
         return Hits(t, prim, uv)
 
     def intersect(self, rays: Rays) -> Hits:
-        """Closest hits of a :class:`~torchrt.records.Rays` record (its ``t_min``/``t_max`` included)."""
+        """Closest hits of a :class:`~torchrt.geometry.records.Rays` record (its ``t_min``/``t_max`` included)."""
         return self.trace(rays.origin, rays.direction, rays.t_max, rays.t_min)
 
     def occluded(

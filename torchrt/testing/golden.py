@@ -81,7 +81,7 @@ GOLDEN_CASES: tuple[GoldenCase, ...] = (
 def render_case(case: GoldenCase) -> dict[str, Any]:
     """Render one golden case; channel name to (1,C,H,W) tensor."""
     import torchrt
-    from torchrt.render import merge_samples, render_samples
+    from torchrt.rendering import merge_samples, render_samples
 
     scene = case.scene()
     if case.blocks:

@@ -12,7 +12,7 @@ from torchrt.scene.scene import Scene
 
 __all__ = ["BUNNY_PATH", "demo_scene", "mesh_scene"]
 
-BUNNY_PATH = Path(__file__).resolve().parents[1] / "scenes" / "meshes" / "bunny.obj"
+BUNNY_PATH = Path(__file__).resolve().parents[2] / "scenes" / "meshes" / "bunny.obj"
 
 
 def demo_scene(width: int = 512, height: int = 384, device: str = "cpu") -> Scene:

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import torch
 
-__all__ = ["ShapeError", "check", "check_finite", "check_shape", "checks_enabled"]
+__all__ = ["ShapeError", "check", "check_finite", "check_samples", "check_shape", "checks_enabled"]
 
 
 class ShapeError(ValueError):
@@ -71,3 +71,37 @@ def check_finite(x: torch.Tensor, name: str) -> None:
     if bool(bad.any()):
         rows = bad.reshape(x.shape[0], -1).any(dim=1).nonzero().flatten()
         raise ValueError(f"{name} holds {int(bad.sum())} non-finite values (NaN or Inf); first bad row: {int(rows[0])}")
+
+
+def check_samples(pixel: torch.Tensor, values: torch.Tensor, channels: int, num_pixels: int,
+                  index: torch.Tensor | None = None) -> None:  # fmt: skip
+    """Check a batch of samples before it is merged into a film: shapes, pixel range, finite values.
+
+    Args:
+        pixel: (N,) pixel index of each sample.
+        values: (N, channels) sample values.
+        channels: values per sample.
+        num_pixels: the film's pixels; indices must lie in ``[0, num_pixels)``.
+        index: optional (N,) sample indices.
+
+    Raises:
+        ValueError: mismatched shapes, a pixel out of range, or a non-finite value (so that a film
+            is never poisoned by a NaN: nothing is merged then).
+
+    Example:
+        >>> check_samples(torch.tensor([0, 1]), torch.ones(2, 3), 3, 2)
+        >>> check_samples(torch.tensor([2]), torch.ones(1, 3), 3, 2)
+        Traceback (most recent call last):
+        ...
+        ValueError: pixel indices must lie in [0, 2)
+    """
+    if values.ndim != 2 or values.shape[1] != channels:
+        raise ValueError(f"values must be (N, {channels}), got {list(values.shape)}")
+    n = values.shape[0]
+    if pixel.shape != (n,) or (index is not None and index.shape != (n,)):
+        got = list(pixel.shape) if index is None else f"{list(pixel.shape)} and {list(index.shape)}"
+        raise ValueError(f"pixel{'' if index is None else ' and index'} must be ({n},), got {got}")
+    if pixel.numel() and (int(pixel.min()) < 0 or int(pixel.max()) >= num_pixels):
+        raise ValueError(f"pixel indices must lie in [0, {num_pixels})")
+    if not bool(torch.isfinite(values).all()):
+        raise ValueError("non-finite sample values; refusing to merge them into the film")

@@ -17,7 +17,8 @@ from typing import Any
 
 import torch
 
-from torchrt.integrators.output import RenderOutput
+from torchrt.channels import RenderOutput, demodulate_frame
+from torchrt.keys import digest
 
 __all__ = ["FrameSequence", "irradiance", "render_sequence"]
 
@@ -47,16 +48,12 @@ class FrameSequence:
 
 
 def irradiance(output: RenderOutput, eps: float = 1e-3) -> torch.Tensor:
-    """(1,3,H,W) demodulated irradiance ``(color - emission) / albedo``, where the albedo is above ``eps``.
+    """(1,3,H,W) demodulated irradiance ``(color - emission) / albedo`` (:func:`torchrt.channels.demodulate_frame`).
 
-    Elsewhere (black or missing albedo, background) it is ``color - emission``, the light as is.
+    Where the albedo is at most ``eps`` (black surfaces, background) it is ``color - emission``,
+    the light as is; ``color - emission`` is clamped at 0.
     """
-    color = output["color"] - (output["emission"] if "emission" in output else 0.0)
-    if "albedo" not in output:
-        return color
-    albedo = output["albedo"]
-    ok = albedo > eps
-    return torch.where(ok, color / torch.where(ok, albedo, torch.ones_like(albedo)), color)
+    return demodulate_frame(output, eps)
 
 
 def render_sequence(
@@ -110,10 +107,8 @@ def render_sequence(
     refs = None
     if reference_spp is not None:
         cache = Path(cache_dir) if cache_dir is not None else Path.home() / ".cache" / "torchrt" / "sequences"
-        import hashlib
-
-        what = repr((str(path.resolve()), sorted((overrides or {}).items()), sorted(render_kwargs.items()), seed))
-        folder = cache / f"{path.stem}-{reference_spp}spp-{hashlib.sha256(what.encode()).hexdigest()[:12]}"
+        key = digest("sequence references", str(path.resolve()), overrides or {}, render_kwargs, seed, length=12)
+        folder = cache / f"{path.stem}-{reference_spp}spp-{key}"
         ref_out = render_frames(path, frames, reference_spp, backend, out_dir=folder, overrides=overrides,
                                 progress=progress, seed=seed + REFERENCE_SEED_OFFSET, **render_kwargs)  # fmt: skip
         refs = [o["color"] for o in ref_out]

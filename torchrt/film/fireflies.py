@@ -73,6 +73,8 @@ import math
 import torch
 import torch.nn.functional as F
 
+from torchrt.checks import check_samples
+
 __all__ = ["CLAMP_MODES", "CascadedFilm", "cascade_split", "clamp_samples", "luminance", "reject_outliers"]
 
 CLAMP_MODES = ("luminance", "channel")
@@ -150,8 +152,8 @@ class CascadedFilm:
     """Framebuffer cascades for firefly re-weighting (Zirr, Hanika and Dachsbacher 2018).
 
     Args:
-        width: image width.
         height: image height.
+        width: image width.
         base: ratio between consecutive cascade scales (the paper's default 8).
         count: number of cascades (the paper's default 6; at least 2).
         min_value: scale of the lowest cascade, ``tau_0`` (the paper's default 1); samples up to it
@@ -172,15 +174,15 @@ class CascadedFilm:
 
     def __init__(
         self,
-        width: int,
         height: int,
+        width: int,
         base: float = 8.0,
         count: int = 6,
         min_value: float = 1.0,
         device: torch.device | str = "cpu",
     ) -> None:
         if width < 1 or height < 1:
-            raise ValueError(f"a film needs positive width and height, got {width}x{height}")
+            raise ValueError(f"a film needs positive height and width, got {height}x{width} (HxW)")
         if not base > 1:
             raise ValueError(f"base must be > 1, got {base}")
         if count < 2:
@@ -205,14 +207,7 @@ class CascadedFilm:
         Raises:
             ValueError: mismatched shapes, pixels out of range or non-finite values (nothing is added then).
         """
-        if values.ndim != 2 or values.shape[1] != 3:
-            raise ValueError(f"values must be (N, 3), got {list(values.shape)}")
-        if pixel.shape != values.shape[:1]:
-            raise ValueError(f"pixel must be ({values.shape[0]},), got {list(pixel.shape)}")
-        if pixel.numel() and (int(pixel.min()) < 0 or int(pixel.max()) >= self.num_pixels):
-            raise ValueError(f"pixel indices must lie in [0, {self.num_pixels})")
-        if not bool(torch.isfinite(values).all()):
-            raise ValueError("non-finite sample values; refusing to splat them into the cascades")
+        check_samples(pixel, values, 3, self.num_pixels)
         v = values.to(device=self.sums.device, dtype=torch.float64)
         pixel = pixel.to(self.sums.device).long()
         j, w = cascade_split(luminance(v), self.base, self.count, self.min_value)
@@ -272,8 +267,8 @@ class CascadedFilm:
 def reject_outliers(
     pixel: torch.Tensor,
     values: torch.Tensor,
-    width: int,
     height: int,
+    width: int,
     radius: int = 1,
     bin_width: float = 0.5,
     min_neighbours: int = 2,
@@ -291,8 +286,8 @@ def reject_outliers(
     Args:
         pixel: (N,) pixel index of each sample.
         values: (N,3) sample values.
-        width: image width.
         height: image height.
+        width: image width.
         radius: spatial neighbourhood radius in pixels.
         bin_width: colour-space neighbourhood in ``log2(1 + luminance)`` units.
         min_neighbours: neighbours a sample needs to be kept.
@@ -304,15 +299,8 @@ def reject_outliers(
         >>> reject_outliers(pix, v, 1, 1).tolist()
         [True, True, True, True, False]
     """
-    if values.ndim != 2 or values.shape[1] != 3:
-        raise ValueError(f"values must be (N, 3), got {list(values.shape)}")
-    if pixel.shape != values.shape[:1]:
-        raise ValueError(f"pixel must be ({values.shape[0]},), got {list(pixel.shape)}")
     p = width * height
-    if pixel.numel() and (int(pixel.min()) < 0 or int(pixel.max()) >= p):
-        raise ValueError(f"pixel indices must lie in [0, {p})")
-    if not bool(torch.isfinite(values).all()):
-        raise ValueError("non-finite sample values")
+    check_samples(pixel, values, 3, p)
     if radius < 0 or not bin_width > 0:
         raise ValueError(f"radius must be >= 0 and bin_width > 0, got {radius} and {bin_width}")
     if pixel.numel() == 0:
@@ -343,8 +331,8 @@ class DensityFilm:
     ``P x bins x 4`` float64 values (``bins`` = ``max_bins``; the top bin takes everything brighter).
 
     Args:
-        width: image width.
         height: image height.
+        width: image width.
         radius: spatial neighbourhood radius in pixels.
         bin_width: colour-space neighbourhood in ``log2(1 + luminance)`` units.
         min_neighbours: neighbours a sample needs to be kept.
@@ -361,8 +349,8 @@ class DensityFilm:
 
     def __init__(
         self,
-        width: int,
         height: int,
+        width: int,
         radius: int = 1,
         bin_width: float = 0.5,
         min_neighbours: int = 2,
@@ -371,7 +359,7 @@ class DensityFilm:
         device: torch.device | str = "cpu",
     ) -> None:
         if width < 1 or height < 1:
-            raise ValueError(f"a film needs positive width and height, got {width}x{height}")
+            raise ValueError(f"a film needs positive height and width, got {height}x{width} (HxW)")
         if radius < 0 or not bin_width > 0 or max_bins < 2:
             raise ValueError(f"need radius >= 0, bin_width > 0, max_bins >= 2; got {radius}, {bin_width}, {max_bins}")
         self.width, self.height = width, height
@@ -389,13 +377,7 @@ class DensityFilm:
         Raises:
             ValueError: mismatched shapes, pixels out of range or non-finite values (nothing is added then).
         """
-        p = self.width * self.height
-        if values.ndim != 2 or values.shape[1] != 3 or pixel.shape != values.shape[:1]:
-            raise ValueError(f"need (N,) pixels and (N, 3) values, got {list(pixel.shape)} and {list(values.shape)}")
-        if pixel.numel() and (int(pixel.min()) < 0 or int(pixel.max()) >= p):
-            raise ValueError(f"pixel indices must lie in [0, {p})")
-        if not bool(torch.isfinite(values).all()):
-            raise ValueError("non-finite sample values")
+        check_samples(pixel, values, 3, self.width * self.height)
         v = values.to(device=self.counts.device, dtype=torch.float64)
         pixel = pixel.to(self.counts.device).long()
         lum = luminance(v).clamp(min=0.0)

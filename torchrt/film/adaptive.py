@@ -46,7 +46,7 @@ class AdaptiveOptions:
         passes: budget mode: passes after the first over which the rest is given out.
         eps: the ``eps`` of the relative error.
         pooled: estimate each pixel's variance from its feature-similar neighbourhood
-            (:func:`torchrt.pooled.pooled_variance`) before deciding (lesson L11).
+            (:func:`torchrt.film.pooled.pooled_variance`) before deciding (lesson L11).
     """
 
     mode: str = "quality"

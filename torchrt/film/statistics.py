@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import torch
 
+from torchrt.checks import check_samples
+
 __all__ = ["Film", "PixelStats"]
 
 
@@ -80,21 +82,21 @@ class Film:
     """Accumulates samples into full, even-index and odd-index statistics.
 
     Args:
-        width: image width.
         height: image height.
+        width: image width.
         channels: values per sample (3 for colour).
         device: where the buffers live.
 
     Example:
-        >>> film = Film(2, 1, channels=1)
+        >>> film = Film(1, 2, channels=1)
         >>> film.add(torch.tensor([0, 0, 1]), torch.tensor([0, 1, 0]), torch.tensor([[1.0], [3.0], [5.0]]))
         >>> film.mean()[:, 0].tolist(), film.stats.count.tolist()
         ([2.0, 5.0], [2.0, 1.0])
     """
 
-    def __init__(self, width: int, height: int, channels: int = 3, device: torch.device | str = "cpu") -> None:
+    def __init__(self, height: int, width: int, channels: int = 3, device: torch.device | str = "cpu") -> None:
         if width < 1 or height < 1 or channels < 1:
-            raise ValueError(f"a film needs positive width, height and channels, got {width}x{height}x{channels}")
+            raise ValueError(f"a film needs positive height, width and channels, got {height}x{width}x{channels}")
         self.width, self.height, self.channels = width, height, channels
         p = width * height
         self.stats = PixelStats.empty(p, channels, device)
@@ -113,15 +115,7 @@ class Film:
             ValueError: mismatched shapes, pixels out of range, or non-finite values (nothing is
                 merged then, so the film is never poisoned by a NaN).
         """
-        if values.ndim != 2 or values.shape[1] != self.channels:
-            raise ValueError(f"values must be (N, {self.channels}), got {list(values.shape)}")
-        if pixel.shape != values.shape[:1] or index.shape != values.shape[:1]:
-            n = values.shape[0]
-            raise ValueError(f"pixel and index must be ({n},), got {list(pixel.shape)} and {list(index.shape)}")
-        if pixel.numel() and (int(pixel.min()) < 0 or int(pixel.max()) >= self.num_pixels):
-            raise ValueError(f"pixel indices must lie in [0, {self.num_pixels})")
-        if not bool(torch.isfinite(values).all()):
-            raise ValueError("non-finite sample values; refusing to merge them into the film")
+        check_samples(pixel, values, self.channels, self.num_pixels, index)
         p = self.num_pixels
         self.stats = self.stats.merge(PixelStats.of_samples(pixel, values, p))
         even = (index % 2) == 0
@@ -132,7 +126,7 @@ class Film:
         """A film holding the samples of both (same size); ``self`` and ``other`` are unchanged."""
         if (other.width, other.height, other.channels) != (self.width, self.height, self.channels):
             raise ValueError("films of different size or channel count cannot be merged")
-        out = Film(self.width, self.height, self.channels, self.stats.mean.device)
+        out = Film(self.height, self.width, self.channels, self.stats.mean.device)
         out.stats = self.stats.merge(other.stats)
         out.even, out.odd = self.even.merge(other.even), self.odd.merge(other.odd)
         return out

@@ -39,10 +39,10 @@ from typing import Any
 
 import torch
 
-from torchrt.film import Film, PixelStats
+from torchrt.film.statistics import Film, PixelStats
 from torchrt.io.exr import read_exr, read_exr_metadata, write_exr
 
-__all__ = ["CHECKPOINT_ATTR", "CHECKPOINT_VERSION", "load_checkpoint", "save_checkpoint"]
+__all__ = ["CHECKPOINT_ATTR", "CHECKPOINT_VERSION", "Checkpointer", "load_checkpoint", "save_checkpoint"]
 
 #: The header attribute holding the checkpoint's JSON description.
 CHECKPOINT_ATTR = "torchrt.checkpoint"
@@ -63,7 +63,7 @@ def _channel(buffer: str, field: str) -> str:
     return f"film.{buffer}.{field}"
 
 
-def _to_image(t: torch.Tensor, width: int, height: int) -> torch.Tensor:
+def _to_image(t: torch.Tensor, height: int, width: int) -> torch.Tensor:
     """A (P,) or (P,K) per-pixel tensor as a (K,H,W) image (row-major pixels)."""
     t = t.detach().cpu()
     return t.reshape(height, width, -1).permute(2, 0, 1).contiguous()
@@ -74,11 +74,11 @@ def _from_image(img: torch.Tensor, shape: list[int]) -> torch.Tensor:
     return img[0].permute(1, 2, 0).reshape(shape).contiguous()
 
 
-def _preview(mean: torch.Tensor, width: int, height: int) -> torch.Tensor:
+def _preview(mean: torch.Tensor, height: int, width: int) -> torch.Tensor:
     """(3,H,W) float32 preview of a (P,C) mean: grey for one channel, zero-padded or cut to three."""
     c = mean.shape[1]
     rgb = mean.expand(-1, 3) if c == 1 else torch.nn.functional.pad(mean, (0, 3 - c)) if c < 3 else mean[:, :3]
-    return _to_image(rgb.float(), width, height)
+    return _to_image(rgb.float(), height, width)
 
 
 def _film_channels(film: Film) -> dict[str, torch.Tensor]:
@@ -95,7 +95,7 @@ def _film_channels(film: Film) -> dict[str, torch.Tensor]:
             if not isinstance(t, torch.Tensor) or t.dtype != torch.float64 or tuple(t.shape) != want:
                 got = f"{t.dtype} {list(t.shape)}" if isinstance(t, torch.Tensor) else type(t).__name__
                 raise ValueError(f"film.{buffer}.{field} must be a float64 tensor of shape {list(want)}, got {got}")
-            out[_channel(buffer, field)] = _to_image(t, film.width, film.height)
+            out[_channel(buffer, field)] = _to_image(t, film.height, film.width)
     return out
 
 
@@ -120,7 +120,7 @@ def _split_state(state: Mapping[str, Any], film: Film) -> tuple[dict[str, Any], 
             )
         if value.dtype not in _WIDE:
             raise TypeError(f"state[{key!r}] has dtype {value.dtype}; only real integer, bool and float tensors")
-        images[f"state.{key}"] = _to_image(value.to(_WIDE[value.dtype]), film.width, film.height)
+        images[f"state.{key}"] = _to_image(value.to(_WIDE[value.dtype]), film.height, film.width)
         tensors[key] = {"dtype": str(value.dtype).removeprefix("torch."), "shape": list(value.shape)}
     return plain, images, tensors
 
@@ -147,11 +147,11 @@ def save_checkpoint(path: str | os.PathLike[str], film: Film, state: Mapping[str
 
     Example:
         >>> import tempfile
-        >>> film = Film(2, 1)
+        >>> film = Film(1, 2)
         >>> film.add(torch.tensor([0, 1]), torch.tensor([0, 1]), torch.tensor([[0.1, 0.2, 0.3], [1.0, 2.0, 3.0]]))
         >>> with tempfile.TemporaryDirectory() as tmp:
         ...     p = save_checkpoint(Path(tmp) / "ck.exr", film, {"seed": 7, "next_index": torch.tensor([1, 2])})
-        ...     back, state = load_checkpoint(p, expect=(2, 1, 3))
+        ...     back, state = load_checkpoint(p, expect=(1, 2, 3))
         >>> torch.equal(back.stats.mean, film.stats.mean), state
         (True, {'seed': 7, 'next_index': tensor([1, 2])})
     """
@@ -169,7 +169,7 @@ def save_checkpoint(path: str | os.PathLike[str], film: Film, state: Mapping[str
         text = json.dumps(header, ensure_ascii=False)
     except (TypeError, ValueError) as e:
         raise TypeError(f"checkpoint state is not JSON-serialisable: {e}") from e
-    preview = {"color": _preview(film.stats.mean.detach().cpu(), film.width, film.height)}
+    preview = {"color": _preview(film.stats.mean.detach().cpu(), film.height, film.width)}
 
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -236,7 +236,7 @@ def load_checkpoint(
 
     Args:
         path: the checkpoint file.
-        expect: ``(width, height, channels)`` the film must have (the render being resumed);
+        expect: ``(height, width, channels)`` the film must have (the render being resumed);
             ``None`` accepts any size.
         device: where the loaded film's buffers and the state tensors are put.
 
@@ -255,7 +255,7 @@ def load_checkpoint(
     if not p.exists():
         raise FileNotFoundError(errno.ENOENT, "no such checkpoint file", str(p))
     if expect is not None and (len(expect) != 3 or not all(isinstance(n, int) for n in expect)):
-        raise TypeError(f"expect must be (width, height, channels) ints, got {expect!r}")
+        raise TypeError(f"expect must be (height, width, channels) ints, got {expect!r}")
     try:
         meta = read_exr_metadata(p)
     except ValueError as e:
@@ -263,8 +263,8 @@ def load_checkpoint(
     desc = _describe(p, meta)
     size = desc["film"]
     width, height, channels = size["width"], size["height"], size["channels"]
-    if expect is not None and tuple(expect) != (width, height, channels):
-        w, h, c = expect
+    if expect is not None and tuple(expect) != (height, width, channels):
+        h, w, c = expect
         raise ValueError(
             f"{p}: the checkpoint's film is {width}x{height} with {channels} channels, but "
             f"{w}x{h} with {c} channels is expected (a checkpoint of another render?)"
@@ -288,7 +288,7 @@ def load_checkpoint(
                 f"expected {dtype} {[1, c, height, width]}"
             )
 
-    film = Film(width, height, channels, device)
+    film = Film(height, width, channels, device)
     for buffer in _BUFFERS:
         shapes = {f: [pixels] if f == "count" else [pixels, channels] for f in _FIELDS}
         fields = {f: _from_image(images[_channel(buffer, f)], shape).to(device) for f, shape in shapes.items()}
@@ -301,3 +301,39 @@ def load_checkpoint(
         elif key in desc["state"]:
             state[key] = desc["state"][key]
     return film, state
+
+
+class Checkpointer:
+    """Writes a render's accumulator to ``path`` at most every ``every`` seconds, and on demand.
+
+    Args:
+        path: the checkpoint file, or None (then nothing is ever written).
+        every: seconds between checkpoints.
+        key: the render's description (:meth:`torchrt.rendering.RenderSettings.key`), stored so
+            that a resume refuses a checkpoint of another render.
+        acc: the :class:`~torchrt.film.accumulator.Accumulator`.
+        height: image height.
+        width: image width.
+    """
+
+    def __init__(self, path: str | os.PathLike[str] | None, every: float, key: str, acc: Any, height: int,
+                 width: int) -> None:  # fmt: skip
+        import time
+
+        self.path = Path(path) if path is not None else None
+        self.every, self.key, self.acc = every, key, acc
+        self.height, self.width = height, width
+        self._clock = time.monotonic
+        self._last = self._clock()
+
+    def tick(self) -> None:
+        """Save if ``every`` seconds have passed since the last save."""
+        if self.path is not None and self._clock() - self._last >= self.every:
+            self.save()
+
+    def save(self) -> None:
+        """Save now (no-op without a path)."""
+        if self.path is None:
+            return
+        save_checkpoint(self.path, self.acc.film, self.acc.state(self.key, self.height, self.width))
+        self._last = self._clock()

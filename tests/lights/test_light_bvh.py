@@ -299,8 +299,8 @@ def test_make_light_sampler_and_the_shared_call_shape():
     bvh = make_light_sampler("bvh", bounds=lights)
     assert isinstance(bvh, BVHLightSampler) and bvh.count == 30
     l1, p1 = bvh.sample(u, p, n)
-    l2, p2 = bvh.sample(p, n, u)  # LightBVH's argument order is accepted too
-    assert l1.tolist() == l2.tolist() and torch.equal(p1, p2) and torch.equal(bvh.pmf(p, n, l1), bvh.pmf(l1, p, n))
+    l2, p2 = bvh.bvh.sample(p, n, u)  # the adapter is the tree with the interface's argument order
+    assert l1.tolist() == l2.tolist() and torch.equal(p1, p2) and torch.equal(bvh.bvh.pmf(p, n, l1), bvh.pmf(l1, p, n))
     assert make_light_sampler("power", bounds=lights).pmf(torch.tensor([0])).item() > 0
     with pytest.raises(ValueError, match="needs the lights' bounds"):
         make_light_sampler("bvh", lights.power)

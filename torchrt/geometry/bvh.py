@@ -3,7 +3,8 @@
 The build never loops over primitives in Python: each iteration handles one whole level of
 the tree. For every open node it bins the primitive centroids along all three axes, scans
 the bins from both sides to get the surface area heuristic (SAH) cost of every split plane,
-and partitions the node's primitives in place with a segmented prefix sum. The tree is
+and partitions the node's primitives in place with a segmented prefix sum (the segmented
+pieces, shared with the light BVH, are in :mod:`torchrt.geometry.segments`). The tree is
 flattened in breadth-first order with the two children of a node stored next to each other,
 so one gather fetches both child boxes during traversal.
 
@@ -20,6 +21,7 @@ from dataclasses import dataclass
 import torch
 
 from torchrt.geometry.bounds import box_area
+from torchrt.geometry.segments import allocate_children, gather_level, level_bins, partition_slots, segment_reduce
 
 __all__ = ["BVH", "build_bvh"]
 
@@ -78,13 +80,6 @@ class BVH:
         return float((area[inner].sum() * traversal_cost + (area * self.count.double())[~inner].sum()) / root)
 
 
-def _segment_reduce(values: torch.Tensor, seg: torch.Tensor, n: int, reduce: str) -> torch.Tensor:
-    """Per-segment amin/amax of (T,3) rows into (n,3); empty segments give +inf / -inf."""
-    fill = float("inf") if reduce == "amin" else float("-inf")
-    out = torch.full((n, values.shape[1]), fill, dtype=values.dtype, device=values.device)
-    return out.scatter_reduce_(0, seg[:, None].expand_as(values), values, reduce=reduce, include_self=True)
-
-
 def _sweep_areas(bin_lo: torch.Tensor, bin_hi: torch.Tensor, reverse: bool) -> torch.Tensor:
     """Areas of the union of bins ``0..i`` (``i..B-1`` when ``reverse``) for every ``i``: (K,B)."""
     num_bins = bin_lo.shape[1]
@@ -124,8 +119,8 @@ def _best_split(
     key = seg * bins + b
     nb = k * bins
     bin_cnt = torch.bincount(key, minlength=nb).reshape(k, bins)
-    bin_lo = _segment_reduce(plo, key, nb, "amin").reshape(k, bins, 3)
-    bin_hi = _segment_reduce(phi, key, nb, "amax").reshape(k, bins, 3)
+    bin_lo = segment_reduce(plo, key, nb, "amin").reshape(k, bins, 3)
+    bin_hi = segment_reduce(phi, key, nb, "amax").reshape(k, bins, 3)
     cnt_l = torch.cumsum(bin_cnt, 1)
     cnt_r = bin_cnt.sum(1, keepdim=True) - cnt_l + bin_cnt
     area_l = _sweep_areas(bin_lo, bin_hi, reverse=False)
@@ -200,25 +195,21 @@ def build_bvh(
         depth += 1
         k = starts.numel()
         # Gather the primitives of this level, node after node.
-        offsets = torch.cumsum(counts, 0) - counts
-        seg = torch.repeat_interleave(torch.arange(k, device=device), counts)
-        local = torch.arange(seg.numel(), device=device) - offsets[seg]
-        pos = starts[seg] + local
-        pid = order[pos]
+        offsets, seg, local, pid = gather_level(order, starts, counts)
         plo, phi, pc = lo[pid], hi[pid], centroid[pid]
-        nlo = _segment_reduce(plo, seg, k, "amin")
-        nhi = _segment_reduce(phi, seg, k, "amax")
+        nlo = segment_reduce(plo, seg, k, "amin")
+        nhi = segment_reduce(phi, seg, k, "amax")
         node_lo[ids], node_hi[ids] = nlo, nhi
-        clo = _segment_reduce(pc, seg, k, "amin")
-        extent = _segment_reduce(pc, seg, k, "amax") - clo
+        clo = segment_reduce(pc, seg, k, "amin")
+        extent = segment_reduce(pc, seg, k, "amax") - clo
         # Best SAH plane; few primitives per node on deep levels need fewer bins.
-        level_bins = int(min(bins, max(4, 2 * -(-seg.numel() // k))))
+        num_bins = level_bins(bins, seg.numel(), k)
         candidates = [extent.argmax(dim=1)] if axes == "longest" else [torch.full_like(counts, a) for a in range(3)]
         best_cost = torch.full((k,), float("inf"), dtype=lo.dtype, device=device)
         best_bin = torch.zeros_like(counts)
         prim_bin = torch.zeros_like(seg)
         for axis in candidates:
-            cost_a, bin_a, b_a = _best_split(pc, plo, phi, seg, axis, clo, extent, k, level_bins)
+            cost_a, bin_a, b_a = _best_split(pc, plo, phi, seg, axis, clo, extent, k, num_bins)
             better = cost_a < best_cost
             best_cost = torch.where(better, cost_a, best_cost)
             best_bin = torch.where(better, bin_a, best_bin)
@@ -237,23 +228,13 @@ def build_bvh(
         # Partition in place: the SAH side, or halves by position when all centroids coincide.
         go_right = torch.where(can_split[seg], prim_bin > best_bin[seg], local >= (counts[seg] // 2))
         in_split = split[seg]
-        go_left = (in_split & ~go_right).long()
-        go_right = (in_split & go_right).long()
-        left_rank = torch.cumsum(go_left, 0) - go_left
-        left_rank = left_rank - left_rank[offsets][seg]
-        right_rank = torch.cumsum(go_right, 0) - go_right
-        right_rank = right_rank - right_rank[offsets][seg]
-        n_left = torch.zeros(k, dtype=torch.int64, device=device).index_add_(0, seg, go_left)
-        new_pos = starts[seg] + torch.where(go_right.bool(), n_left[seg] + right_rank, left_rank)
+        new_pos, n_left = partition_slots(in_split & ~go_right, in_split & go_right, seg, offsets, starts)
         order[new_pos[in_split]] = pid[in_split]
         # Children, allocated in adjacent pairs.
-        child = next_id + 2 * torch.arange(num_split, device=device)
-        first[ids[split]] = child
+        parents = ids[split]
+        child, starts, counts, ids = allocate_children(next_id, starts[split], counts[split], n_left[split])
+        first[parents] = child
         next_id += 2 * num_split
-        s_start, s_count, s_left = starts[split], counts[split], n_left[split]
-        starts = torch.stack([s_start, s_start + s_left], 1).reshape(-1)
-        counts = torch.stack([s_left, s_count - s_left], 1).reshape(-1)
-        ids = torch.stack([child, child + 1], 1).reshape(-1)
 
     m = next_id
     bounds = torch.cat([node_lo[:m], node_hi[:m]], dim=1)

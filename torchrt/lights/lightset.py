@@ -189,10 +189,7 @@ class LightSet:
     # ------------------------------------------------------------------ selection
     def _select(self, p: torch.Tensor, n: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         assert self.sampler is not None
-        if self.sampler_name == "bvh":
-            light, pmf = self.sampler.sample(p, n, u)
-        else:
-            light, pmf = self.sampler.sample(u)
+        light, pmf = self.sampler.sample(u, p, n)  # every light sampler takes (u, p, n)
         return light, pmf.to(p.dtype)
 
     def selection_pmf(self, p: torch.Tensor, n: torch.Tensor, light: torch.Tensor) -> torch.Tensor:
@@ -200,10 +197,7 @@ class LightSet:
         if self.sampler is None:
             return torch.zeros(light.shape, dtype=p.dtype, device=p.device)
         li = light.clamp(min=0)
-        if self.sampler_name == "bvh":
-            pmf = self.sampler.pmf(p, n, li)
-        else:
-            pmf = self.sampler.pmf(li)
+        pmf = self.sampler.pmf(li, p, n)
         return torch.where(light >= 0, pmf.to(p.dtype), torch.zeros_like(p[:, 0]))
 
     # ------------------------------------------------------------------ sampling

@@ -13,19 +13,14 @@ from typing import Any
 
 import torch
 
+from torchrt.scene.ior import IOR
+
 __all__ = ["IOR", "METALS", "EmitterSpec", "MaterialSpec", "SpecError", "parse_emitter", "parse_material"]
 
 
 class SpecError(ValueError):
     """Raised with a message that starts with the key path of the bad value."""
 
-
-#: Named indices of refraction (Mitsuba 3's table, subset).
-IOR = {
-    "vacuum": 1.0, "air": 1.000277, "bk7": 1.5046, "glass": 1.5046, "water": 1.3330, "water ice": 1.31,
-    "fused quartz": 1.458, "pyrex": 1.470, "acrylic glass": 1.49, "polypropylene": 1.49, "diamond": 2.419,
-    "ethanol": 1.361, "sodium chloride": 1.544,
-}  # fmt: skip
 
 #: RGB fits of conductor eta and k for named metals (``none``: a perfect mirror).
 METALS = {

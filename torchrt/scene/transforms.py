@@ -2,6 +2,8 @@
 
 A list ``[A, B]`` means "A, then B", i.e. the matrix ``B @ A`` (Mitsuba's order inside
 ``<transform>``). Rotations are by ``angle`` degrees about ``axis`` (right-handed, Rodrigues).
+:func:`lookat_up` completes a ``lookat`` without ``up`` the way Mitsuba 3's XML reader does, and
+:func:`transform_point` applies a matrix to a point.
 """
 
 from __future__ import annotations
@@ -17,9 +19,11 @@ from torchrt.camera.perspective import look_at
 __all__ = [
     "TransformError",
     "interpolate_transform",
+    "lookat_up",
     "parse_transform",
     "rotation",
     "scaling",
+    "transform_point",
     "translation",
 ]
 
@@ -145,6 +149,71 @@ def parse_transform(x: Any, what: str = "to_world") -> torch.Tensor:
             raise TransformError(f"{what}[{i}]: unknown operation {name!r}; known: {', '.join(sorted(_OPS))}")
         m = _OPS[name](arg, f"{what}[{i}].{name}") @ m
     return m
+
+
+def transform_point(m: torch.Tensor, p: Sequence[float]) -> list[float]:
+    """The point ``p`` transformed by the (4,4) matrix ``m``, in float64.
+
+    The result ``m @ [p, 1]`` is divided by its ``w`` unless ``w`` is 0 or 1.
+
+    Example:
+        >>> transform_point(parse_transform([{"scale": 2}, {"translate": [1, 0, 0]}]), [1, 1, 1])
+        [3.0, 2.0, 2.0]
+    """
+    h = m.to(F64) @ torch.tensor([float(v) for v in p] + [1.0], dtype=F64)
+    w = float(h[3])
+    return (h[:3] / w).tolist() if w not in (0.0, 1.0) else h[:3].tolist()
+
+
+def _cross(a: Sequence[float], b: Sequence[float]) -> list[float]:
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _coordinate_up(d: Sequence[float]) -> list[float]:
+    """The first vector of Mitsuba 3's ``coordinate_system`` of the unit vector ``d``.
+
+    This is the branchless orthonormal basis of Duff et al., "Building an Orthonormal Basis,
+    Revisited" (JCGT 6(1), 2017).
+    """
+    sign = math.copysign(1.0, d[2])
+    a = -1.0 / (sign + d[2])
+    b = d[0] * d[1] * a
+    return [1.0 + sign * d[0] * d[0] * a, sign * b, -sign * d[0]]
+
+
+def lookat_up(origin: Sequence[float], target: Sequence[float], up: Sequence[float] | None = None) -> list[float]:
+    """The ``up`` vector of a ``lookat`` operation, completed and checked as Mitsuba 3's XML reader does.
+
+    Without ``up``, Mitsuba takes the first vector of ``coordinate_system(normalize(target - origin))``:
+    a unit vector perpendicular to the viewing direction. The arithmetic is Python's float64 and the
+    checks are exact (a zero direction, a zero cross product); :func:`parse_transform` applies
+    ``look_at``'s tolerance when it builds the matrix.
+
+    Args:
+        origin: the eye position.
+        target: the point looked at.
+        up: the given up vector, or ``None`` for Mitsuba's default.
+
+    Returns:
+        ``up`` (as a new list) when given, else Mitsuba's default.
+
+    Raises:
+        TransformError: ``origin and target coincide``, or ``up is parallel to the viewing direction (or zero)``.
+
+    Example:
+        >>> up = lookat_up([1, 1, 1], [0, 0, 0])
+        >>> abs(sum(up)) < 1e-12, abs(sum(u * u for u in up) - 1) < 1e-12
+        (True, True)
+    """
+    d = [target[0] - origin[0], target[1] - origin[1], target[2] - origin[2]]
+    if not any(d):
+        raise TransformError("origin and target coincide")
+    if up is None:
+        n = math.sqrt(sum(x * x for x in d))
+        return _coordinate_up([x / n for x in d] if n > 0 else d)
+    if not any(_cross(up, d)):
+        raise TransformError("up is parallel to the viewing direction (or zero)")
+    return list(up)
 
 
 def _decompose(m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:

@@ -1,0 +1,59 @@
+"""``<bsdf>`` elements as native material dicts.
+
+The types are ``diffuse``, ``twosided``, ``conductor``, ``roughconductor``, ``dielectric``,
+``roughdielectric``, ``plastic`` and ``roughplastic``.
+
+Mitsuba 3's defaults are written out (``tables.BSDF_DEFAULTS``): rough BSDFs use the ``beckmann``
+distribution with ``alpha`` 0.1, where the native format's default is ``ggx``.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+from torchrt.scene.mitsuba.context import Context
+from torchrt.scene.mitsuba.parse import Node
+from torchrt.scene.mitsuba.tables import BSDF_DEFAULTS, BSDF_IGNORED, BSDF_PROPS, BSDFS
+from torchrt.scene.mitsuba.values import collect, convert_props
+
+__all__ = ["bsdf", "material_name"]
+
+
+def bsdf(ctx: Context, node: Node) -> dict[str, Any]:
+    """The native material dict of a ``<bsdf>`` (registered under its id, if it has one)."""
+    ctx.check_attrs(node, ("type", "id", "name"))
+    kind = ctx.plugin_type(node, BSDFS)
+    props, objects = collect(ctx, node, ("bsdf", "ref") if kind == "twosided" else ())
+    out: dict[str, Any] = {"type": kind}
+    out.update(copy.deepcopy(BSDF_DEFAULTS.get(kind, {})))
+    out.update(convert_props(ctx, node, props, BSDF_PROPS[kind], BSDF_IGNORED.get(kind, ())))
+    if kind == "twosided":
+        if len(objects) != 1:
+            raise ctx.error(
+                node,
+                f"a twosided bsdf needs exactly one nested <bsdf> or <ref> (got {len(objects)}); "
+                "different front and back materials are not supported",
+            )
+        inner = objects[0]
+        out["bsdf"] = copy.deepcopy(ctx.ref(inner)[1]) if inner.tag == "ref" else bsdf(ctx, inner)
+    elif kind in ("conductor", "roughconductor"):
+        if "material" in out and ("eta" in out or "k" in out):
+            raise ctx.error(node, "give either material or eta and k, not both")
+        if "material" not in out and "eta" not in out and "k" not in out:
+            out["material"] = "none"
+    if "alpha" in out and out["alpha"] < 0:
+        raise ctx.error(props["alpha"].node, "alpha must be >= 0")
+    ctx.register(node, out)
+    return out
+
+
+def material_name(ctx: Context, node: Node) -> str:
+    """The name under which a top-level ``<bsdf>`` goes into ``materials``: its id, or a fresh ``bsdf_<k>``."""
+    ident = node.attrs.get("id")
+    if ident is not None:
+        return ident
+    k = len(ctx.materials)
+    while f"bsdf_{k}" in ctx.all_ids or f"bsdf_{k}" in ctx.materials:
+        k += 1
+    return f"bsdf_{k}"

@@ -65,7 +65,7 @@ def to_mitsuba(mi: Any, scene: torchrt.Scene, spp: int, max_depth: int, sampler:
             "sampler": {"type": sampler, "sample_count": spp},
         },
     }  # fmt: skip
-    for i, (shape, mat, emitter) in enumerate(zip(scene._shapes, scene.materials, scene.shape_emitters, strict=True)):
+    for i, (shape, mat, emitter) in enumerate(zip(scene.shapes, scene.materials, scene.shape_emitters, strict=True)):
         bsdf: dict[str, Any] = {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.5, 0.5, 0.5]}}
         if mat is not None:
             if mat.type != "diffuse":

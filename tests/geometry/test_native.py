@@ -81,7 +81,11 @@ def _soup(gen, n_tri=400, n_sph=12, leaf_size=4, accel="native"):
 def _twin(scene: Scene) -> Scene:
     """The same shapes under the tensor traversal."""
     other = Scene(leaf_size=scene.leaf_size, bins=scene.bins, accel="tensor")
-    other._shapes = list(scene._shapes)
+    for shape in scene.shapes:  # the same shapes, in the same order
+        if shape.kind == "mesh":
+            other.add_mesh(shape.vertices, shape.faces, shape.normals, shape.name)
+        else:
+            other.add_sphere(shape.center, shape.radius, shape.name)
     other.materials, other.shape_emitters = list(scene.materials), list(scene.shape_emitters)
     return other
 
@@ -90,11 +94,11 @@ def _assert_same(scene: Scene, o, d, t_max=None, t_min=0.0) -> float:
     """Native and tensor agree exactly on closest hits and occlusion; returns the hit fraction."""
     assert scene.accel == "native"
     ref = _twin(scene)
-    a, b = scene.trace(o, d, t_max, t_min), ref.trace(o, d, t_max, t_min)
+    a, b = scene.trace(o, d, t_max, t_min=t_min), ref.trace(o, d, t_max, t_min=t_min)
     assert torch.equal(a.prim_id, b.prim_id)
     assert torch.equal(a.t, b.t)
     assert torch.equal(a.uv, b.uv)
-    assert torch.equal(scene.occluded(o, d, t_max, t_min), ref.occluded(o, d, t_max, t_min))
+    assert torch.equal(scene.occluded(o, d, t_max, t_min=t_min), ref.occluded(o, d, t_max, t_min=t_min))
     return float((a.prim_id >= 0).double().mean())
 
 

@@ -1,6 +1,6 @@
 """Screen-space motion vectors: where each pixel's surface point was in the previous frame.
 
-The contract (DESIGN.md): ``motion`` is (1,2,H,W) in pixels, from this frame to the previous
+The contract (:mod:`torchrt.channels`): ``motion`` is (1,2,H,W) in pixels, from this frame to the previous
 one, so that ``prev_xy = xy + motion``; channel 0 is x (columns), channel 1 is y (rows), and
 raster coordinates put pixel ``(row i, column j)``'s centre at ``(j + 0.5, i + 0.5)``.
 

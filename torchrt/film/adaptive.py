@@ -14,7 +14,7 @@ eye sees: with ``t(x) = x / (1 + x)`` (Reinhard) and the delta method,
 
 Extra samples continue each pixel's sampler sequence (sample indices ``count, count + 1, ...``),
 so a pixel's samples, and the film built from them in index order, do not depend on how the
-passes were cut (DESIGN.md randomness).
+passes were cut (docs/architecture.md, randomness).
 
 References:
     M. Pharr, "Adopting lessons from offline ray tracing..." (2018), adaptive sampling;

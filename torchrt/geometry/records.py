@@ -55,8 +55,9 @@ class Rays(_Lanes):
     def make(
         origin: torch.Tensor,
         direction: torch.Tensor,
-        t_max: torch.Tensor | float | None = None,
+        *,
         t_min: torch.Tensor | float = 0.0,
+        t_max: torch.Tensor | float | None = None,
         pixel_index: torch.Tensor | None = None,
     ) -> Rays:
         """Build a batch, broadcasting scalar ``t_min``/``t_max`` and defaulting pixel indices to ``-1``."""

@@ -1,7 +1,8 @@
 """Batched BVH traversal: closest hit and any hit, one node per ray per step.
 
 Every ray keeps its own short stack (a per-ray stack beat a breadth-first frontier of
-(ray, node) pairs by 1.2-2.7x in the prototype measured in DESIGN.md, and it needs no sort).
+(ray, node) pairs by 1.2-2.7x in the prototype measured when the traversal was designed, and it needs
+no sort).
 One *step* advances every live ray by one node:
 
 * at an internal node, both child boxes (stored next to each other) are slab-tested; the

@@ -1,6 +1,6 @@
 """Counter-based random numbers: a pure function of (pixel, sample index, dimension, seed).
 
-Library code never touches the global torch RNG (DESIGN.md, randomness). Each value is a hash
+Library code never touches the global torch RNG (docs/architecture.md, randomness). Each value is a hash
 of its coordinates, so renders are reproducible bit for bit, independent of batch size and
 lane order, and progressive. 32-bit arithmetic is done in int64 and masked (torch's uint32
 coverage is thin).

@@ -18,9 +18,7 @@ run and loads, and the tensor traversal otherwise.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -31,85 +29,18 @@ from torchrt.geometry.bvh import DEFAULT_BINS, DEFAULT_LEAF_SIZE, build_bvh
 from torchrt.geometry.records import Hits, Rays
 from torchrt.geometry.spheres import sphere_uv
 from torchrt.geometry.traversal import TraversalData, traverse
+from torchrt.scene.accel import ACCELS, default_accel
+from torchrt.scene.interaction import surface_interaction
+from torchrt.scene.records import ScenePrimitives, Shape, SurfaceInteraction
 
-__all__ = ["ACCELS", "Scene", "SceneError", "ScenePrimitives", "SurfaceInteraction", "default_accel"]
+__all__ = ["ACCELS", "Scene", "SceneError", "ScenePrimitives", "Shape", "SurfaceInteraction", "default_accel"]
 
-#: Accelerator choices of :class:`Scene` (and of ``TORCHRT_ACCEL``).
-ACCELS = ("auto", "native", "tensor")
 #: One-element float32 CPU bounds shared by native queries with a scalar t_min / t_max (never written).
 _BOUNDS: dict[float, torch.Tensor] = {}
 
 
-def default_accel() -> str:
-    """The accelerator ``TORCHRT_ACCEL`` asks for (``"auto"`` when unset).
-
-    Raises:
-        ValueError: the variable holds something other than one of :data:`ACCELS`.
-    """
-    value = os.environ.get("TORCHRT_ACCEL", "auto").strip().lower() or "auto"
-    if value not in ACCELS:
-        raise ValueError(f"TORCHRT_ACCEL must be one of {', '.join(ACCELS)}; got {value!r}")
-    return value
-
-
 class SceneError(ValueError):
     """Invalid scene content; the message names the shape (and file) at fault."""
-
-
-@dataclass(frozen=True)
-class SurfaceInteraction:
-    """Geometry at the hit points of a ray batch (lanes that missed hold zeros).
-
-    Attributes:
-        p: (N,3) hit positions (barycentric interpolation for triangles, reprojected onto spheres).
-        n: (N,3) unit geometric normals (triangle winding ``(v1 - v0) x (v2 - v0)``; outward for spheres).
-        ns: (N,3) unit shading normals (interpolated vertex normals where the mesh has them, else ``n``).
-        shape_id: (N,) int64 index of the shape hit, -1 on a miss.
-        valid: (N,) bool, the ray hit something.
-    """
-
-    p: torch.Tensor
-    n: torch.Tensor
-    ns: torch.Tensor
-    shape_id: torch.Tensor
-    valid: torch.Tensor
-
-
-@dataclass(frozen=True)
-class ScenePrimitives:
-    """The flattened primitives of a built scene, in the unified numbering of primitive ids.
-
-    Attributes:
-        triangles: (T,3,3) vertices of triangles ``0..T-1`` (degenerate ones included).
-        triangle_normals: (T,3,3) vertex normals (zeros where the mesh has none).
-        triangle_has_normals: (T,) bool, the mesh has vertex normals.
-        sphere_center: (S,3) centres of spheres ``T..T+S-1``.
-        sphere_radius: (S,) their radii.
-        prim_shape: (T+S,) int64 shape id of every primitive.
-    """
-
-    triangles: torch.Tensor
-    triangle_normals: torch.Tensor
-    triangle_has_normals: torch.Tensor
-    sphere_center: torch.Tensor
-    sphere_radius: torch.Tensor
-    prim_shape: torch.Tensor
-
-    @property
-    def num_triangles(self) -> int:
-        """Triangles ``T``."""
-        return int(self.triangles.shape[0])
-
-
-@dataclass(frozen=True)
-class _Shape:
-    kind: str  # "mesh" or "sphere"
-    name: str
-    vertices: torch.Tensor | None = None  # (V,3)
-    faces: torch.Tensor | None = None  # (F,3) int64
-    normals: torch.Tensor | None = None  # (V,3) or None
-    center: torch.Tensor | None = None  # (3,)
-    radius: float = 0.0
 
 
 class Scene:
@@ -150,7 +81,7 @@ class Scene:
         self.leaf_size = leaf_size
         self.bins = bins
         self.accel_request = accel
-        self._shapes: list[_Shape] = []
+        self._shapes: list[Shape] = []
         self._data: TraversalData | None = None
         self._native: Any = None
         self._version = 0
@@ -208,7 +139,7 @@ class Scene:
             if nrm.shape != v.shape:
                 raise SceneError(f"{label}: normals must match vertices {list(v.shape)}, got {list(nrm.shape)}")
             nrm = torch.nn.functional.normalize(nrm, dim=1)
-        self._shapes.append(_Shape("mesh", label, vertices=v, faces=f, normals=nrm))
+        self._shapes.append(Shape("mesh", label, vertices=v, faces=f, normals=nrm))
         return self._added(material, emitter)
 
     def _added(self, material: Any, emitter: Any) -> int:
@@ -308,7 +239,7 @@ class Scene:
         r = float(radius)
         if not (r > 0 and r < float("inf")):
             raise SceneError(f"{label}: radius must be finite and > 0, got {radius}")
-        self._shapes.append(_Shape("sphere", label, center=c, radius=r))
+        self._shapes.append(Shape("sphere", label, center=c, radius=r))
         return self._added(material, emitter)
 
     def _as_float(self, x: Any, what: str) -> torch.Tensor:
@@ -448,6 +379,11 @@ class Scene:
         return sum(1 for s in self._shapes if s.kind == "sphere")
 
     @property
+    def shapes(self) -> tuple[Shape, ...]:
+        """The shapes by shape id (meshes and spheres in the order they were added)."""
+        return tuple(self._shapes)
+
+    @property
     def shape_names(self) -> list[str]:
         """Shape labels by shape id."""
         return [s.name for s in self._shapes]
@@ -488,8 +424,8 @@ class Scene:
         self,
         origins: torch.Tensor,
         directions: torch.Tensor,
-        t_max: torch.Tensor | float | None,
         t_min: torch.Tensor | float,
+        t_max: torch.Tensor | float | None,
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Check a query's rays; lanes with a non-finite or zero ray get an empty interval (they miss)."""
         t_max_t = self._check_rays(origins, directions, t_max)
@@ -530,6 +466,7 @@ class Scene:
         origins: torch.Tensor,
         directions: torch.Tensor,
         t_max: torch.Tensor | float | None = None,
+        *,
         t_min: torch.Tensor | float = 0.0,
         compile: bool | None = None,
     ) -> Hits:
@@ -539,7 +476,8 @@ class Scene:
             origins: (N,3) ray origins, the scene's dtype and device.
             directions: (N,3) directions (any length; ``t`` is in units of it). Lanes with a
                 zero or non-finite direction or origin miss.
-            t_max: (N,) or scalar upper bound, default ``inf``.
+            t_max: (N,) or scalar upper bound, default ``inf`` (third, as the ray-casting contract
+                has it; ``t_min`` is keyword-only, so no call can swap the two).
             t_min: (N,) or scalar lower bound, default 0 (spawn rays with
                 :func:`torchrt.geometry.offset.spawn_rays` rather than raising it).
             compile: force or forbid the compiled step of the tensor traversal (default:
@@ -554,7 +492,7 @@ class Scene:
             o, d = origins, directions
             t, prim, uv = self._native.closest(o, d, *self._native_interval(o, d, t_min, t_max))
         else:
-            o, d, t_min_t, t_max_t = self._prepare(origins, directions, t_max, t_min)
+            o, d, t_min_t, t_max_t = self._prepare(origins, directions, t_min, t_max)
             t, prim, uv = traverse(data, o, d, t_min_t, t_max_t, any_hit=False, compile=compile)
         num_tri = self._tri.shape[0]
         is_sph = prim >= num_tri
@@ -566,13 +504,14 @@ class Scene:
 
     def intersect(self, rays: Rays) -> Hits:
         """Closest hits of a :class:`~torchrt.geometry.records.Rays` record (its ``t_min``/``t_max`` included)."""
-        return self.trace(rays.origin, rays.direction, rays.t_max, rays.t_min)
+        return self.trace(rays.origin, rays.direction, rays.t_max, t_min=rays.t_min)
 
     def occluded(
         self,
         origins: torch.Tensor,
         directions: torch.Tensor,
         t_max: torch.Tensor | float | None = None,
+        *,
         t_min: torch.Tensor | float = 0.0,
         compile: bool | None = None,
     ) -> torch.Tensor:
@@ -584,45 +523,13 @@ class Scene:
         data = self._ready()
         if self._native is not None:
             return self._native.occluded(origins, directions, *self._native_interval(origins, directions, t_min, t_max))
-        o, d, t_min_t, t_max_t = self._prepare(origins, directions, t_max, t_min)
+        o, d, t_min_t, t_max_t = self._prepare(origins, directions, t_min, t_max)
         _, prim, _ = traverse(data, o, d, t_min_t, t_max_t, any_hit=True, compile=compile)
         return prim >= 0
 
     def interaction(self, origins: torch.Tensor, directions: torch.Tensor, hits: Hits) -> SurfaceInteraction:
         """Positions, normals and shape ids at ``hits`` of the rays ``(origins, directions)``."""
-        self._ready()
-        valid = hits.prim_id >= 0
-        num_tri = self._tri.shape[0]
-        prim = hits.prim_id.clamp(min=0)
-        is_tri = valid & (prim < num_tri)
-        tid = prim.clamp(max=max(num_tri - 1, 0))
-        zeros = torch.zeros_like(origins)
-        if num_tri:
-            tri = self._tri[tid]
-            b1, b2 = hits.uv[:, 0:1], hits.uv[:, 1:2]
-            p_tri = (1 - b1 - b2) * tri[:, 0] + b1 * tri[:, 1] + b2 * tri[:, 2]
-            n_tri = torch.nn.functional.normalize(
-                torch.linalg.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), dim=1
-            )
-            nv = self._tri_normals[tid]
-            ns_tri = torch.nn.functional.normalize((1 - b1 - b2) * nv[:, 0] + b1 * nv[:, 1] + b2 * nv[:, 2], dim=1)
-            ns_tri = torch.where(self._tri_has_normals[tid][:, None], ns_tri, n_tri)
-        else:
-            p_tri = n_tri = ns_tri = zeros
-        is_sph = valid & ~is_tri
-        if self._sph_c.shape[0]:
-            sid = (prim - num_tri).clamp(0, self._sph_c.shape[0] - 1)
-            c, r = self._sph_c[sid], self._sph_r[sid][:, None]
-            p_ray = origins + hits.t.nan_to_num(posinf=0.0)[:, None] * directions
-            n_sph = torch.nn.functional.normalize(p_ray - c, dim=1)
-            p_sph = c + r * n_sph
-        else:
-            p_sph = n_sph = zeros
-        p = torch.where(is_tri[:, None], p_tri, torch.where(is_sph[:, None], p_sph, zeros))
-        n = torch.where(is_tri[:, None], n_tri, torch.where(is_sph[:, None], n_sph, zeros))
-        ns = torch.where(is_tri[:, None], ns_tri, torch.where(is_sph[:, None], n_sph, zeros))
-        shape = torch.where(valid, self._prim_shape[prim] if self._prim_shape.numel() else prim, -1)
-        return SurfaceInteraction(p, n, ns, shape, valid)
+        return surface_interaction(self.primitives(), origins, directions, hits)
 
     def bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
         """World-space bounding box ``(lo, hi)`` of the scene, each (3,)."""

@@ -38,7 +38,7 @@ class GoldenCase:
 
 def _file(name: str, res: tuple[int, int] = (24, 18), frame: int = 0) -> Callable[[], Any]:
     def make() -> Any:
-        from torchrt import load_scene
+        from torchrt.scene import load_scene
 
         return load_scene(ROOT / "scenes" / name, resolution=list(res), frame=frame)
 
@@ -80,8 +80,7 @@ GOLDEN_CASES: tuple[GoldenCase, ...] = (
 
 def render_case(case: GoldenCase) -> dict[str, Any]:
     """Render one golden case; channel name to (1,C,H,W) tensor."""
-    import torchrt
-    from torchrt.rendering import merge_samples, render_samples
+    from torchrt.rendering import merge_samples, render, render_samples
 
     scene = case.scene()
     if case.blocks:
@@ -89,5 +88,5 @@ def render_case(case: GoldenCase) -> dict[str, Any]:
         parts = [render_samples(scene, s, min(spp, s + case.blocks), **case.kwargs) for s in range(0, spp, case.blocks)]
         out = merge_samples(scene, parts, **case.kwargs)
     else:
-        out = torchrt.render(scene, **case.kwargs)
+        out = render(scene, **case.kwargs)
     return dict(out.items())

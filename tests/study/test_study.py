@@ -90,11 +90,12 @@ def test_a_reference_follows_its_scene_file(tmp_path, monkeypatch):
     import shutil
 
     from torchrt import study
+    from torchrt.study import core
 
     scenes = tmp_path / "scenes"
-    shutil.copytree(study.SCENES_DIR, scenes, ignore=shutil.ignore_patterns("*.obj", "validation", "textures"))
+    shutil.copytree(core.SCENES_DIR, scenes, ignore=shutil.ignore_patterns("*.obj", "validation", "textures"))
     (scenes / "meshes").mkdir(exist_ok=True)
-    monkeypatch.setattr(study, "SCENES_DIR", scenes)
+    monkeypatch.setattr(core, "SCENES_DIR", scenes)
     monkeypatch.setattr("torchrt.scene.builtin.SCENES_DIR", scenes)
     first = study.reference("two_sphere_lights", (8, 6), 2, tmp_path / "cache", integrator="direct")
     study.reference("two_sphere_lights", (8, 6), 2, tmp_path / "cache", integrator="direct")

@@ -35,7 +35,7 @@ from denoise.guides import make_guides, unit_vectors
 from denoise.reprojection import reproject
 from denoise.svgf import SVGFParams, SVGFState, svgf
 from denoise.variance import accumulate, luminance_moments, spatial_variance
-from torchrt.channels import Frame, check_frame, demodulate_frame, remodulate_frame
+from torchrt.channels import LUMINANCE_WEIGHTS, Frame, check_frame, demodulate_frame, remodulate_frame
 
 __all__ = [
     "METHODS",
@@ -50,7 +50,7 @@ __all__ = [
     "run",
 ]
 
-_LUMA2 = (0.2126**2, 0.7152**2, 0.0722**2)
+_LUMA2 = tuple(w * w for w in LUMINANCE_WEIGHTS)  # the variance of a weighted sum of uncorrelated channels
 
 
 class Method(Protocol):

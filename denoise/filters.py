@@ -55,7 +55,8 @@ import kornia
 import torch
 
 from denoise.guides import EXP_MIN, Guides, edge_aware_average, pad, unit_vectors
-from denoise.variance import luminance, prefilter_variance
+from denoise.variance import prefilter_variance
+from torchrt.channels import luminance
 
 __all__ = [
     "B3_SPLINE",
@@ -92,7 +93,10 @@ def _luminance_terms(
     illumination: torch.Tensor, variance: torch.Tensor, sigma_l: float, lum_eps: float
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Luminance of the input and ``-1 / (sigma_l sqrt(g3x3(Var)) + eps_l)`` of the luminance weight."""
-    lum = luminance(illumination) if illumination.shape[1] == 3 else illumination.mean(1, keepdim=True)
+    if illumination.shape[1] == 3:
+        lum = luminance(illumination, dim=1, keepdim=True)
+    else:
+        lum = illumination.mean(1, keepdim=True)
     return lum, (sigma_l * prefilter_variance(variance).sqrt() + lum_eps).reciprocal_().neg_()
 
 
@@ -433,7 +437,7 @@ def variance_bilateral(
     References:
         Barré-Brisebois et al., "Hybrid rendering for real-time ray tracing", Ray Tracing Gems 2019, ch. 25 (SEED).
     """
-    signal = luminance(image) if image.shape[1] == 3 else image.mean(1, keepdim=True)
+    signal = luminance(image, dim=1, keepdim=True) if image.shape[1] == 3 else image.mean(1, keepdim=True)
     sigma = variance_sigma(variance, signal, sigma_min, sigma_max, gain)
     r = math.ceil(2 * sigma_max) if radius is None else radius
     return cross_bilateral(image, guide, sigma, r)

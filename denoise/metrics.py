@@ -28,9 +28,10 @@ from collections.abc import Sequence
 import kornia
 import torch
 
+from torchrt.channels import luminance
+
 __all__ = ["flip", "psnr", "relmse", "ssim", "temporal_error", "to_srgb"]
 
-_LUMA = (0.2126, 0.7152, 0.0722)
 
 
 def _prepare(x: torch.Tensor, ref: torch.Tensor, crop: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -54,7 +55,7 @@ def _prepare(x: torch.Tensor, ref: torch.Tensor, crop: int) -> tuple[torch.Tenso
 
 def _luma(x: torch.Tensor) -> torch.Tensor:
     if x.shape[1] == 3:
-        return _LUMA[0] * x[:, 0:1] + _LUMA[1] * x[:, 1:2] + _LUMA[2] * x[:, 2:3]
+        return luminance(x, dim=1, keepdim=True)
     return x.mean(1, keepdim=True)
 
 

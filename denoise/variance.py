@@ -28,6 +28,7 @@ import torch
 import torch.nn.functional as F
 
 from denoise.guides import Guides, edge_aware_average
+from torchrt.channels import luminance as channel_luminance
 
 __all__ = [
     "accumulate",
@@ -39,19 +40,14 @@ __all__ = [
     "temporal_variance",
 ]
 
-# Rec. 709 / sRGB primaries, as Falcor's luminance()
-_LUMA = (0.2126, 0.7152, 0.0722)
-
-
 def luminance(rgb: torch.Tensor) -> torch.Tensor:
-    """``(B, 1, H, W)`` Rec. 709 luminance of a linear ``(B, 3, H, W)`` image.
+    """``(B, 1, H, W)`` Rec. 709 luminance of a linear ``(B, 3, H, W)`` image (:func:`torchrt.channels.luminance`).
 
     Example:
         >>> luminance(torch.ones(1, 3, 1, 1)).item()
         1.0
     """
-    r, g, b = rgb[:, 0:1], rgb[:, 1:2], rgb[:, 2:3]
-    return _LUMA[0] * r + _LUMA[1] * g + _LUMA[2] * b
+    return channel_luminance(rgb, dim=1, keepdim=True)
 
 
 def luminance_moments(rgb: torch.Tensor) -> torch.Tensor:

@@ -10,7 +10,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from torchrt.film.fireflies import CascadedFilm, cascade_split, clamp_samples, luminance, reject_outliers
+from torchrt.channels import luminance
+from torchrt.film.fireflies import CascadedFilm, cascade_split, clamp_samples, reject_outliers
 
 P_FIREFLY, FIREFLY = 1e-3, 1000.0
 TRUE_MEAN = (1 - P_FIREFLY) * 1.0 + P_FIREFLY * FIREFLY

@@ -73,19 +73,12 @@ import math
 import torch
 import torch.nn.functional as F
 
+from torchrt.channels import luminance
 from torchrt.checks import check_samples
 
-__all__ = ["CLAMP_MODES", "CascadedFilm", "cascade_split", "clamp_samples", "luminance", "reject_outliers"]
+__all__ = ["CLAMP_MODES", "CascadedFilm", "DensityFilm", "cascade_split", "clamp_samples", "reject_outliers"]
 
 CLAMP_MODES = ("luminance", "channel")
-
-_REC709 = (0.2126, 0.7152, 0.0722)
-
-
-def luminance(rgb: torch.Tensor) -> torch.Tensor:
-    """Rec. 709 luminance of (..., 3) linear RGB (the same weights as :mod:`torchrt.lights.lightset`)."""
-    return rgb @ torch.tensor(_REC709, dtype=rgb.dtype, device=rgb.device)
-
 
 def clamp_samples(values: torch.Tensor, max_value: float, mode: str = "luminance") -> tuple[torch.Tensor, torch.Tensor]:
     """Clamp each sample's contribution (Pharr: ``c = min(c, max_value)``; lesson L14).

@@ -34,6 +34,8 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from torchrt.channels import luminance
+
 __all__ = ["CORRELATIONS", "correlation", "pooled_variance"]
 
 CORRELATIONS = ("pearson", "spearman")
@@ -141,7 +143,7 @@ def pooled_variance(
     lum = None
     if color is not None:
         c = color.to(dt).clamp(min=0.0)
-        lum = 0.2126 * c[:, 0:1] + 0.7152 * c[:, 1:2] + 0.0722 * c[:, 2:3]
+        lum = luminance(c, dim=1, keepdim=True)
     valid = torch.ones(1, 1, h, w, dtype=dt, device=variance.device)
 
     def pad(x: torch.Tensor) -> torch.Tensor:

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from torchrt.channels import luminance
 from torchrt.sampling.distribution2d import PiecewiseConstant2D
 from torchrt.sampling.warps import square_to_uniform_sphere
 
@@ -48,14 +49,6 @@ __all__ = ["ENVMAP_EXTENSIONS", "ConstantEnvironment", "EnvironmentMap", "read_e
 
 #: File extensions :func:`read_environment_image` reads.
 ENVMAP_EXTENSIONS = (".exr", ".hdr", ".pic")
-
-#: Rec. 709 luminance weights of linear RGB (as :func:`torchrt.lights.lightset.luminance`).
-_LUMA = (0.2126, 0.7152, 0.0722)
-
-
-def _luminance(rgb: torch.Tensor) -> torch.Tensor:
-    return rgb @ torch.tensor(_LUMA, dtype=rgb.dtype, device=rgb.device)
-
 
 # ---------------------------------------------------------------------------------------- image files
 def _read_rgbe(path: Path) -> np.ndarray:
@@ -218,7 +211,7 @@ class EnvironmentMap:
         self.rotation = _rotation(to_world, image.dtype, image.device)
         # Texels with the first column repeated at the end (the periodic boundary), flattened.
         self._texels = torch.cat([self.image, self.image[:, :1]], 1).reshape(-1, 3)
-        self.luminance = _luminance(self.image.double().clamp(min=0))
+        self.luminance = luminance(self.image.double().clamp(min=0))
         lum = torch.cat([self.luminance, self.luminance[:, :1]], 1)
         top = 0.5 * (lum[:-1, :-1] + lum[:-1, 1:])  # the bilinear luminance averaged over u, at each row
         bottom = 0.5 * (lum[1:, :-1] + lum[1:, 1:])
@@ -369,7 +362,7 @@ class ConstantEnvironment:
         if r.shape != (3,) or not bool(torch.isfinite(r).all()):
             raise ValueError(f"a constant environment needs finite (3,) radiance, got {radiance!r}")
         self.radiance = r.detach()
-        self.luminance = float(_luminance(r.double().clamp(min=0)))
+        self.luminance = float(luminance(r.double().clamp(min=0)))
 
     @classmethod
     def from_spec(

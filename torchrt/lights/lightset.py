@@ -31,6 +31,7 @@ from typing import Any
 
 import torch
 
+from torchrt.channels import luminance
 from torchrt.lights.sampling import sphere_area_sample, sphere_cone_sample, triangle_area_sample
 from torchrt.lights.selection import LIGHT_SAMPLERS, make_light_sampler
 
@@ -39,11 +40,6 @@ __all__ = ["SPHERE_SAMPLING", "LightSet", "LightSetSample", "luminance"]
 SPHERE_SAMPLING = ("cone", "area")
 
 _TRI, _SPH, _POINT, _INF = 0, 1, 2, 3
-
-
-def luminance(rgb: torch.Tensor) -> torch.Tensor:
-    """Rec. 709 luminance of (..., 3) linear RGB."""
-    return rgb @ torch.tensor([0.2126, 0.7152, 0.0722], dtype=rgb.dtype, device=rgb.device)
 
 
 @dataclass(frozen=True)

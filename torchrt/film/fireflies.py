@@ -135,6 +135,11 @@ def cascade_split(lum: torch.Tensor, base: float, count: int, min_value: float) 
     return j, w
 
 
+def _check_size(height: int, width: int) -> None:
+    if width < 1 or height < 1:
+        raise ValueError(f"a film needs positive height and width, got {height}x{width} (HxW)")
+
+
 def _box3(x: torch.Tensor, height: int, width: int) -> torch.Tensor:
     """Mean over each pixel's 3x3 neighbourhood (inside the image only) of (K, P) per-pixel values."""
     img = x.reshape(x.shape[0], 1, height, width)
@@ -174,8 +179,7 @@ class CascadedFilm:
         min_value: float = 1.0,
         device: torch.device | str = "cpu",
     ) -> None:
-        if width < 1 or height < 1:
-            raise ValueError(f"a film needs positive height and width, got {height}x{width} (HxW)")
+        _check_size(height, width)
         if not base > 1:
             raise ValueError(f"base must be > 1, got {base}")
         if count < 2:
@@ -351,8 +355,7 @@ class DensityFilm:
         max_bins: int = 48,
         device: torch.device | str = "cpu",
     ) -> None:
-        if width < 1 or height < 1:
-            raise ValueError(f"a film needs positive height and width, got {height}x{width} (HxW)")
+        _check_size(height, width)
         if radius < 0 or not bin_width > 0 or max_bins < 2:
             raise ValueError(f"need radius >= 0, bin_width > 0, max_bins >= 2; got {radius}, {bin_width}, {max_bins}")
         self.width, self.height = width, height

@@ -783,6 +783,21 @@ struct Rays {
   int64_t tmin_stride, tmax_stride;  // 1, or 0 for one value shared by every ray
 };
 
+// Pushes a hit child; with `sort`, entries from `base` up stay ordered farthest first, so that
+// the nearest is on top (an insertion sort of at most W entries).
+inline void push_child(int32_t* st_code, float* st_near, int& sp, int base, int32_t code, float dist, bool sort) {
+  int j = sp++;
+  if (sort) {
+    while (j > base && st_near[j - 1] < dist) {
+      st_near[j] = st_near[j - 1];
+      st_code[j] = st_code[j - 1];
+      --j;
+    }
+  }
+  st_near[j] = dist;
+  st_code[j] = code;
+}
+
 template <int W, bool ANY, bool SPHERES>
 void trace_range(const Scene& s, const Rays& rays, int64_t begin, int64_t end, float* out_t, int64_t* out_id,
                  float* out_uv, uint8_t* out_occ) {
@@ -841,18 +856,8 @@ void trace_range(const Scene& s, const Rays& rays, int64_t begin, int64_t end, f
               const int base = sp;
               for (;;) {
                 const int32_t code = node.child[c];
-                const float dist = nr[c];
                 if (code >= 0) prefetch_node(nodes + code);
-                int j = sp++;
-                if (!ANY && s.near_first) {
-                  while (j > base && st_near[j - 1] < dist) {
-                    st_near[j] = st_near[j - 1];
-                    st_code[j] = st_code[j - 1];
-                    --j;
-                  }
-                }
-                st_near[j] = dist;
-                st_code[j] = code;
+                push_child(st_code, st_near, sp, base, code, nr[c], !ANY && s.near_first);
                 if (mask == 0) break;
                 c = __builtin_ctz(mask);
                 mask &= mask - 1;
@@ -993,18 +998,7 @@ void trace_interleaved(const Scene& s, const Rays& rays, int64_t begin, int64_t 
           } else {
             const int base = L.sp;
             for (;;) {
-              const int32_t code = node.child[c];
-              const float dist = nr[c];
-              int j = L.sp++;
-              if (!ANY && s.near_first) {
-                while (j > base && st_near[j - 1] < dist) {
-                  st_near[j] = st_near[j - 1];
-                  st_code[j] = st_code[j - 1];
-                  --j;
-                }
-              }
-              st_near[j] = dist;
-              st_code[j] = code;
+              push_child(st_code, st_near, L.sp, base, node.child[c], nr[c], !ANY && s.near_first);
               if (mask == 0) break;
               c = __builtin_ctz(mask);
               mask &= mask - 1;

@@ -14,7 +14,6 @@ import importlib
 from typing import Any
 
 from torchrt.channels import RenderOutput
-from torchrt.execution.sequence import FrameSequence, render_sequence
 from torchrt.geometry.records import Hits, Rays
 from torchrt.rendering import RenderSettings, merge_samples, render, render_samples
 from torchrt.scene import Scene, SceneError, SurfaceInteraction, load_scene
@@ -32,9 +31,15 @@ SUBMODULES = (
 )  # fmt: skip
 
 
+#: Public names of modules that ``import torchrt`` need not load: name -> module.
+_LAZY_NAMES = {"FrameSequence": "torchrt.execution.sequence", "render_sequence": "torchrt.execution.sequence"}
+
+
 def __getattr__(name: str) -> Any:
     if name in SUBMODULES:
         return importlib.import_module(f"torchrt.{name}")
+    if name in _LAZY_NAMES:
+        return getattr(importlib.import_module(_LAZY_NAMES[name]), name)
     raise AttributeError(f"module 'torchrt' has no attribute {name!r}")
 
 

@@ -21,7 +21,10 @@ from torchrt import Scene, SceneError
 from torchrt.geometry import native
 from torchrt.geometry.bvh import build_bvh
 
-pytestmark = pytest.mark.skipif(not native.available(), reason=f"native kernel unavailable: {native.load_error()}")
+
+def test_the_kernel_loads():
+    """``make setup`` builds the kernel; if it does not load here, every test below fails for that reason."""
+    assert native.available(), f"the native ray kernel did not load: {native.load_error()}"
 
 
 def _same_tree(a, b) -> bool:

@@ -20,7 +20,7 @@ import torch
 
 from torchrt.channels import RenderOutput, lanes_to_image
 from torchrt.film.adaptive import tonemapped_error
-from torchrt.film.statistics import Film
+from torchrt.film.statistics import Film, each_pixel_once
 
 __all__ = ["FIRST_SAMPLE", "Accumulator", "PassInfo", "Shader", "report_pass"]
 
@@ -137,6 +137,8 @@ class Accumulator:
         """Merge lanes: pixel ``pix[i]`` gets sample ``idx[i]`` with channels ``ch[name][i]``."""
         color = torch.nan_to_num(ch["color"].double(), nan=0.0, posinf=0.0, neginf=0.0)
         self.film.add(pix, idx, color)
+        # Every pixel once, in order (a uniform pass's rank): sums are plain additions.
+        in_order = each_pixel_once(pix, self.num)
         if self.cascade is not None:
             self.cascade.add(pix, color)
         for name, lanes in ch.items():
@@ -152,7 +154,10 @@ class Accumulator:
             else:
                 if name not in self.sums:
                     self.sums[name] = torch.zeros(self.num, lanes.shape[1], dtype=torch.float64, device=self.device)
-                self.sums[name].index_add_(0, pix, lanes.double())
+                if in_order:
+                    self.sums[name] += lanes.double()
+                else:
+                    self.sums[name].index_add_(0, pix, lanes.double())
 
     def error(self, pooled_shape: tuple[int, int] | None = None) -> torch.Tensor:
         """(P,) tone-mapped relative variance of each pixel's mean.

@@ -27,7 +27,16 @@ import torch
 
 from torchrt.checks import check_samples
 
-__all__ = ["Film", "PixelStats"]
+__all__ = ["Film", "PixelStats", "each_pixel_once"]
+
+
+def each_pixel_once(pixel: torch.Tensor, pixels: int) -> bool:
+    """Whether ``pixel`` is ``0, 1, ..., pixels - 1`` (a uniform pass's rank): sums need no scatter.
+
+    Pixel indices are in range (checked by the callers), so strictly increasing and ``pixels``
+    long means exactly that. One host synchronisation.
+    """
+    return pixel.numel() == pixels and pixels > 1 and bool((pixel[1:] > pixel[:-1]).all() & (pixel[0] == 0))
 
 
 @dataclass
@@ -51,6 +60,9 @@ class PixelStats:
         Two passes over the batch (mean, then squared deviations), in float64.
         """
         v = values.double()
+        if each_pixel_once(pixel, pixels):
+            # One sample per pixel, in pixel order (a uniform pass's rank): no scatter needed.
+            return PixelStats(torch.ones(pixels, dtype=torch.float64, device=v.device), v, torch.zeros_like(v))
         count = torch.zeros(pixels, dtype=torch.float64, device=v.device).index_add_(
             0, pixel, torch.ones_like(v[:, 0])
         )
@@ -117,10 +129,17 @@ class Film:
         """
         check_samples(pixel, values, self.channels, self.num_pixels, index)
         p = self.num_pixels
-        self.stats = self.stats.merge(PixelStats.of_samples(pixel, values, p))
+        batch = PixelStats.of_samples(pixel, values, p)
+        self.stats = self.stats.merge(batch)
         even = (index % 2) == 0
-        self.even = self.even.merge(PixelStats.of_samples(pixel[even], values[even], p))
-        self.odd = self.odd.merge(PixelStats.of_samples(pixel[~even], values[~even], p))
+        num_even = int(even.sum())
+        if num_even == even.numel():  # a batch of one parity (a uniform pass's rank): its statistics as they are
+            self.even = self.even.merge(batch)
+        elif num_even == 0:
+            self.odd = self.odd.merge(batch)
+        else:
+            self.even = self.even.merge(PixelStats.of_samples(pixel[even], values[even], p))
+            self.odd = self.odd.merge(PixelStats.of_samples(pixel[~even], values[~even], p))
 
     def merge(self, other: Film) -> Film:
         """A film holding the samples of both (same size); ``self`` and ``other`` are unchanged."""

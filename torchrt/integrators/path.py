@@ -85,6 +85,11 @@ def _power_heuristic(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return torch.where(a2 + b2 > 0, a2 / (a2 + b2).clamp(min=1e-300), torch.zeros_like(a))
 
 
+def _take(index: torch.Tensor, *tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    """Rows ``index`` of each tensor (``index_select``, several times faster than ``t[index]`` here)."""
+    return tuple(t.index_select(0, index) for t in tensors)
+
+
 def _frame(ns: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     s, t = orthonormal_basis(ns)
     return s, t
@@ -172,7 +177,10 @@ def shade_path(
                 contrib = torch.zeros_like(contrib)
         elif options.hide_specular_emitters:
             contrib = torch.where(rough_seen[:, None], contrib, torch.zeros_like(contrib))
-        radiance.index_add_(0, lane, contrib)
+        if depth == 0:  # every lane, in order
+            radiance += contrib
+        else:
+            radiance.index_add_(0, lane, contrib)
         if depth >= 2:
             indirect.index_add_(0, lane, contrib)
         # ---- continue only from surfaces, within the depth budget
@@ -180,44 +188,42 @@ def shade_path(
         keep = alive.nonzero().flatten()
         if keep.numel() == 0:
             break
-        lane, beta, pix, idx, d = lane[keep], beta[keep], pix[keep], idx[keep], d[keep]
-        rough_seen = rough_seen[keep]
-        p, ng, ns = si.p[keep], si.n[keep], si.ns[keep]
-        mat = materials.material_of(si.shape_id[keep])
+        lane, beta, pix, idx, d, rough_seen = _take(keep, lane, beta, pix, idx, d, rough_seen)
+        p, ng, ns, shape_id = _take(keep, si.p, si.n, si.ns, si.shape_id)
+        mat = materials.material_of(shape_id)
         if regular:
             mat = materials.regularized_id(mat, rough_seen)
         s, t = _frame(ns)
         wo = _to_local(-d, s, t, ns)
         dim = CAMERA_DIMENSIONS + depth * BOUNCE_DIMENSIONS
-        u_sel_lobe = sampler.get_2d(pix, idx, dim).to(dt)
-        u_light = sampler.get_2d(pix, idx, dim + 2).to(dt)
-        u_bsdf = sampler.get_2d(pix, idx, dim + 4).to(dt)
-        u_rr = sampler.get_1d(pix, idx, dim + 6).to(dt)
+        u = sampler.get_pairs(pix, idx, dim, 4).to(dt)
+        u_sel_lobe, u_light, u_bsdf, u_rr = u[:, 0:2], u[:, 2:4], u[:, 4:6], u[:, 6]
         # ---- next-event estimation
         if use_light and lights.count:
             smooth = materials.delta_only(mat)
             ls = lights.sample_li(p, ns, u_sel_lobe[:, 0], u_light)
             wl = _to_local(ls.wi, s, t, ns)
-            f = materials.eval(mat, wo, wl)
+            f, pdf_b = materials.eval_pdf(mat, wo, wl, with_pdf=use_bsdf_hits)
             ok = ls.valid & ~smooth & (f > 0).any(1)
-            pdf_b = materials.pdf(mat, wo, wl) if use_bsdf_hits else torch.zeros_like(ls.pdf)
+            if pdf_b is None:
+                pdf_b = torch.zeros_like(ls.pdf)
             w_l = torch.where(ls.delta, torch.ones_like(ls.pdf), _power_heuristic(ls.pdf, pdf_b))
             nee = beta * f * ls.radiance * (w_l / ls.pdf.clamp(min=1e-30))[:, None]
             test = ok.nonzero().flatten()
             if test.numel():
-                pf, nf = p[test], ng[test]
-                so, sd, t_max = spawn_rays_to(pf, nf, ls.point[test])
-                so_inf, sd_inf = spawn_rays(pf, nf, ls.wi[test])
-                fin = ls.finite[test]
+                pf, nf = p.index_select(0, test), ng.index_select(0, test)
+                so, sd, t_max = spawn_rays_to(pf, nf, ls.point.index_select(0, test))
+                so_inf, sd_inf = spawn_rays(pf, nf, ls.wi.index_select(0, test))
+                fin = ls.finite.index_select(0, test)
                 so = torch.where(fin[:, None], so, so_inf)
                 sd = torch.where(fin[:, None], sd, sd_inf)
                 t_max = torch.where(fin, t_max, torch.full_like(t_max, math.inf))
                 blocked = scene.occluded(so, sd, t_max)
                 vis = (~blocked).to(dt)[:, None]
-                nee_vis = torch.nan_to_num(nee[test] * vis, nan=0.0, posinf=0.0)
-                radiance.index_add_(0, lane[test], nee_vis)
+                nee_vis = torch.nan_to_num(nee.index_select(0, test) * vis, nan=0.0, posinf=0.0)
+                radiance.index_add_(0, lane.index_select(0, test), nee_vis)
                 if depth >= 1:
-                    indirect.index_add_(0, lane[test], nee_vis)
+                    indirect.index_add_(0, lane.index_select(0, test), nee_vis)
         # ---- BSDF sampling
         bs = materials.sample(mat, wo, u_sel_lobe[:, 1], u_bsdf)
         beta = beta * bs.weight
@@ -230,10 +236,9 @@ def shade_path(
             live = live & survive
         rough_seen = rough_seen | ~bs.delta
         keep = live.nonzero().flatten()
-        lane, beta, pix, idx, rough_seen = lane[keep], beta[keep], pix[keep], idx[keep], rough_seen[keep]
-        o, d = spawn_rays(p[keep], ng[keep], wi[keep])
-        prev_p, prev_n = p[keep], ns[keep]
-        prev_pdf, prev_delta = bs.pdf[keep], bs.delta[keep]
+        lane, beta, pix, idx, rough_seen = _take(keep, lane, beta, pix, idx, rough_seen)
+        prev_p, ng, wi, prev_n, prev_pdf, prev_delta = _take(keep, p, ng, wi, ns, bs.pdf, bs.delta)
+        o, d = spawn_rays(prev_p, ng, wi)
         depth += 1
     radiance = torch.nan_to_num(radiance, nan=0.0, posinf=0.0, neginf=0.0)
     out = {"color": radiance, **gbuf}

@@ -14,7 +14,7 @@ the upper hemisphere before calling the material it wraps.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Hashable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -28,13 +28,21 @@ __all__ = ["BSDFSample", "MaterialTable"]
 DEFAULT_SPEC = parse_material({"type": "diffuse", "reflectance": 0.5}, "default material")
 
 
+#: Per-lane colour parameters of a material kind: name -> (N,C) tensor (or (C,) for one material).
+Colours = dict[str, torch.Tensor]
+
+
 @dataclass(frozen=True)
 class _Bsdf:
-    """The three functions of one material, closed over its parameters."""
+    """The three functions of one material kind, closed over its scalar parameters.
 
-    eval: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
-    pdf: Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
-    sample: Callable[[torch.Tensor, torch.Tensor, torch.Tensor], BSDFSample]
+    Colour (tensor) parameters arrive per call, one row per lane, so that every material of a
+    kind (say 1,000 diffuse materials of different reflectance) is shaded by one call.
+    """
+
+    eval: Callable[[torch.Tensor, torch.Tensor, Colours], torch.Tensor]
+    pdf: Callable[[torch.Tensor, torch.Tensor, Colours], torch.Tensor]
+    sample: Callable[[torch.Tensor, torch.Tensor, torch.Tensor, Colours], BSDFSample]
     #: True where every lobe is a delta (no light sampling helps): smooth conductors, smooth dielectrics.
     delta_only: bool
 
@@ -54,16 +62,19 @@ def _zeros1(wo: torch.Tensor, *_: Any) -> torch.Tensor:
     return torch.zeros_like(wo[:, 0])
 
 
+def _opt(c: Colours, name: str, like: torch.Tensor) -> torch.Tensor | None:
+    return c[name].to(like) if name in c else None
+
+
 def _smooth_conductor(spec: MaterialSpec) -> _Bsdf:
     from torchrt.materials.bsdfs import conductor_fresnel
 
-    eta, k = spec.params.get("eta"), spec.params.get("k")
-    tint = spec.params["specular_reflectance"]
-
-    def sample(wo: torch.Tensor, u_lobe: torch.Tensor, u: torch.Tensor) -> BSDFSample:
+    def sample(wo: torch.Tensor, u_lobe: torch.Tensor, u: torch.Tensor, c: Colours) -> BSDFSample:
         wi = wo * torch.tensor([-1.0, -1.0, 1.0], dtype=wo.dtype, device=wo.device)
         valid = wo[:, 2] > 0
-        f = tint.to(wo) * (conductor_fresnel(wo[:, 2], eta.to(wo), k.to(wo)) if eta is not None else 1.0)
+        eta, k = _opt(c, "eta", wo), _opt(c, "k", wo)
+        tint = c["specular_reflectance"].to(wo)
+        f = tint * (conductor_fresnel(wo[:, 2], eta, k) if eta is not None and k is not None else 1.0)
         weight = torch.where(valid[:, None], f.expand_as(wo), torch.zeros_like(wo))
         return BSDFSample(wi, weight, valid.to(wo.dtype), valid, valid.clone())
 
@@ -73,11 +84,10 @@ def _smooth_conductor(spec: MaterialSpec) -> _Bsdf:
 def _diffuse(spec: MaterialSpec) -> _Bsdf:
     from torchrt.materials.bsdfs import diffuse_eval, diffuse_pdf, diffuse_sample
 
-    r = spec.params["reflectance"]
     return _Bsdf(
-        lambda wo, wi: diffuse_eval(r.to(wo), wo, wi),
-        diffuse_pdf,
-        lambda wo, ul, u: _as_sample(diffuse_sample(r.to(wo), wo, u), wo.shape[0], wo.device),
+        lambda wo, wi, c: diffuse_eval(c["reflectance"].to(wo), wo, wi),
+        lambda wo, wi, c: diffuse_pdf(wo, wi),
+        lambda wo, ul, u, c: _as_sample(diffuse_sample(c["reflectance"].to(wo), wo, u), wo.shape[0], wo.device),
         False,
     )
 
@@ -85,21 +95,18 @@ def _diffuse(spec: MaterialSpec) -> _Bsdf:
 def _rough_conductor(spec: MaterialSpec) -> _Bsdf:
     from torchrt.materials.bsdfs import rough_conductor_eval, rough_conductor_pdf, rough_conductor_sample
 
-    p = spec.params
-    alpha, tint = max(p["alpha"], 1e-4), p["specular_reflectance"]
-    eta, k = p.get("eta"), p.get("k")
+    alpha = max(spec.params["alpha"], 1e-4)
 
-    def cast(x: torch.Tensor | None, like: torch.Tensor) -> torch.Tensor | None:
-        return None if x is None else x.to(like)
+    def eval_(wo: torch.Tensor, wi: torch.Tensor, c: Colours) -> torch.Tensor:
+        f = rough_conductor_eval(alpha, wo, wi, _opt(c, "eta", wo), _opt(c, "k", wo))
+        return c["specular_reflectance"].to(wo) * f
 
-    def eval_(wo: torch.Tensor, wi: torch.Tensor) -> torch.Tensor:
-        return tint.to(wo) * rough_conductor_eval(alpha, wo, wi, cast(eta, wo), cast(k, wo))
+    def sample(wo: torch.Tensor, ul: torch.Tensor, u: torch.Tensor, c: Colours) -> BSDFSample:
+        s = rough_conductor_sample(alpha, wo, u, _opt(c, "eta", wo), _opt(c, "k", wo))
+        s = _as_sample(s, wo.shape[0], wo.device)
+        return s._replace(weight=s.weight * c["specular_reflectance"].to(wo))
 
-    def sample(wo: torch.Tensor, ul: torch.Tensor, u: torch.Tensor) -> BSDFSample:
-        s = _as_sample(rough_conductor_sample(alpha, wo, u, cast(eta, wo), cast(k, wo)), wo.shape[0], wo.device)
-        return s._replace(weight=s.weight * tint.to(wo))
-
-    return _Bsdf(eval_, lambda wo, wi: rough_conductor_pdf(alpha, wo, wi), sample, False)
+    return _Bsdf(eval_, lambda wo, wi, c: rough_conductor_pdf(alpha, wo, wi), sample, False)
 
 
 def _from_module(spec: MaterialSpec) -> _Bsdf:
@@ -111,29 +118,36 @@ def _from_module(spec: MaterialSpec) -> _Bsdf:
     alpha = max(p.get("alpha", 0.0), 1e-4)
     if spec.type == "dielectric":
 
-        def sample(wo: torch.Tensor, ul: torch.Tensor, u: torch.Tensor) -> BSDFSample:
+        def sample(wo: torch.Tensor, ul: torch.Tensor, u: torch.Tensor, c: Colours) -> BSDFSample:
             return _as_sample(dielectric.dielectric_sample(eta, wo, ul), len(wo), wo.device)
 
         return _Bsdf(_zeros3, _zeros1, sample, True)
     if spec.type == "roughdielectric":
         return _Bsdf(
-            lambda wo, wi: dielectric.rough_dielectric_eval(alpha, eta, wo, wi),
-            lambda wo, wi: dielectric.rough_dielectric_pdf(alpha, eta, wo, wi),
-            lambda wo, ul, u: _as_sample(dielectric.rough_dielectric_sample(alpha, eta, wo, ul, u), len(wo), wo.device),
+            lambda wo, wi, c: dielectric.rough_dielectric_eval(alpha, eta, wo, wi),
+            lambda wo, wi, c: dielectric.rough_dielectric_pdf(alpha, eta, wo, wi),
+            lambda wo, ul, u, c: _as_sample(
+                dielectric.rough_dielectric_sample(alpha, eta, wo, ul, u), len(wo), wo.device
+            ),
             False,
         )
-    r = p["diffuse_reflectance"]
+
+    def r(c: Colours, like: torch.Tensor) -> torch.Tensor:
+        return c["diffuse_reflectance"].to(like)
+
     if spec.type == "plastic":
         return _Bsdf(
-            lambda wo, wi: plastic.plastic_eval(r.to(wo), eta, wo, wi),
-            lambda wo, wi: plastic.plastic_pdf(r.to(wo), eta, wo, wi),
-            lambda wo, ul, u: _as_sample(plastic.plastic_sample(r.to(wo), eta, wo, ul, u), len(wo), wo.device),
+            lambda wo, wi, c: plastic.plastic_eval(r(c, wo), eta, wo, wi),
+            lambda wo, wi, c: plastic.plastic_pdf(r(c, wo), eta, wo, wi),
+            lambda wo, ul, u, c: _as_sample(plastic.plastic_sample(r(c, wo), eta, wo, ul, u), len(wo), wo.device),
             False,
         )
     return _Bsdf(
-        lambda wo, wi: plastic.rough_plastic_eval(r.to(wo), alpha, eta, wo, wi),
-        lambda wo, wi: plastic.rough_plastic_pdf(r.to(wo), alpha, eta, wo, wi),
-        lambda wo, ul, u: _as_sample(plastic.rough_plastic_sample(r.to(wo), alpha, eta, wo, ul, u), len(wo), wo.device),
+        lambda wo, wi, c: plastic.rough_plastic_eval(r(c, wo), alpha, eta, wo, wi),
+        lambda wo, wi, c: plastic.rough_plastic_pdf(r(c, wo), alpha, eta, wo, wi),
+        lambda wo, ul, u, c: _as_sample(
+            plastic.rough_plastic_sample(r(c, wo), alpha, eta, wo, ul, u), len(wo), wo.device
+        ),
         False,
     )
 
@@ -145,17 +159,17 @@ def _twosided(spec: MaterialSpec) -> _Bsdf:
     def up(w: torch.Tensor, below: torch.Tensor) -> torch.Tensor:
         return torch.where(below[:, None], w * flip.to(w), w)
 
-    def eval_(wo: torch.Tensor, wi: torch.Tensor) -> torch.Tensor:
+    def eval_(wo: torch.Tensor, wi: torch.Tensor, c: Colours) -> torch.Tensor:
         below = wo[:, 2] < 0
-        return inner.eval(up(wo, below), up(wi, below))
+        return inner.eval(up(wo, below), up(wi, below), c)
 
-    def pdf(wo: torch.Tensor, wi: torch.Tensor) -> torch.Tensor:
+    def pdf(wo: torch.Tensor, wi: torch.Tensor, c: Colours) -> torch.Tensor:
         below = wo[:, 2] < 0
-        return inner.pdf(up(wo, below), up(wi, below))
+        return inner.pdf(up(wo, below), up(wi, below), c)
 
-    def sample(wo: torch.Tensor, ul: torch.Tensor, u: torch.Tensor) -> BSDFSample:
+    def sample(wo: torch.Tensor, ul: torch.Tensor, u: torch.Tensor, c: Colours) -> BSDFSample:
         below = wo[:, 2] < 0
-        s = inner.sample(up(wo, below), ul, u)
+        s = inner.sample(up(wo, below), ul, u, c)
         return s._replace(wi=up(s.wi, below))
 
     return _Bsdf(eval_, pdf, sample, inner.delta_only)
@@ -179,6 +193,26 @@ def _make(spec: MaterialSpec) -> _Bsdf:
     return _from_module(spec)
 
 
+def _kind(spec: MaterialSpec) -> tuple[Hashable, Colours]:
+    """A material's kind (its type and scalar parameters) and its colour (tensor) parameters.
+
+    Materials of one kind share one :class:`_Bsdf`; their colours are stacked into a table.
+    ``twosided`` takes the kind and colours of the material it wraps.
+    """
+    if spec.type == "twosided":
+        inner, colours = _kind(spec.params["bsdf"])
+        return ("twosided", inner), colours
+    key: list[Hashable] = [spec.type]
+    colours: Colours = {}
+    for name, value in sorted(spec.params.items()):
+        if isinstance(value, torch.Tensor):
+            colours[name] = value.detach().reshape(-1)
+            key.append((name, tuple(colours[name].shape)))
+        else:
+            key.append((name, value if isinstance(value, Hashable) else repr(value)))
+    return tuple(key), colours
+
+
 def _regularized_spec(spec: MaterialSpec, alpha: float) -> MaterialSpec:
     """The spec with its delta lobes made GGX lobes of roughness ``alpha`` (the same object if it has none)."""
     p = dict(spec.params)
@@ -194,6 +228,11 @@ def _regularized_spec(spec: MaterialSpec, alpha: float) -> MaterialSpec:
 
 class MaterialTable:
     """The materials of a scene, indexed by material id, with a shape -> material map.
+
+    Materials are grouped by kind (type and scalar parameters, :func:`_kind`): a batch is shaded
+    by one call per kind present in it, with each lane's colour parameters gathered from the
+    kind's stacked table, so a scene with 1,000 differently coloured diffuse materials costs what
+    one diffuse material does.
 
     Args:
         specs: one material spec (or ``None``: default grey diffuse) per shape, in shape order.
@@ -214,11 +253,37 @@ class MaterialTable:
                 ids.append(len(unique) - 1)
         if not unique:
             unique.append(DEFAULT_SPEC)
-        self.specs = unique
-        self._bsdfs = [_make(s) for s in unique]
-        self.shape_material = torch.tensor(ids, dtype=torch.int64, device=device)
-        self._albedo = torch.stack([s.albedo.float() for s in unique]).to(device)
-        self._delta_only = torch.tensor([b.delta_only for b in self._bsdfs], device=device)
+        self._setup(unique, torch.tensor(ids, dtype=torch.int64, device=device))
+
+    def _setup(self, specs: list[MaterialSpec], shape_material: torch.Tensor) -> None:
+        device = shape_material.device
+        self.specs = specs
+        self.shape_material = shape_material
+        keys: dict[Hashable, int] = {}
+        kind_of, row_of = [], []
+        members: list[list[Colours]] = []
+        for spec in specs:
+            key, colours = _kind(spec)
+            if key not in keys:
+                keys[key] = len(members)
+                members.append([])
+            kind_of.append(keys[key])
+            row_of.append(len(members[keys[key]]))
+            members[keys[key]].append(colours)
+        first = {k: i for i, k in reversed(list(enumerate(kind_of)))}
+        self._kinds = [_make(specs[first[k]]) for k in range(len(members))]
+        self._kind_colours = [
+            {name: torch.stack([m[name] for m in rows]).to(device) for name in rows[0]} for rows in members
+        ]
+        self._kind_of = torch.tensor(kind_of, dtype=torch.int64, device=device)
+        self._row_of = torch.tensor(row_of, dtype=torch.int64, device=device)
+        self._albedo = torch.stack([s.albedo.float() for s in specs]).to(device)
+        self._delta_only = torch.tensor([self._kinds[k].delta_only for k in kind_of], device=device)
+
+    @property
+    def num_kinds(self) -> int:
+        """How many distinct material kinds (one BSDF call each per batch) the table holds."""
+        return len(self._kinds)
 
     @property
     def num_regularized(self) -> int:
@@ -235,12 +300,7 @@ class MaterialTable:
         """
         table = MaterialTable.__new__(MaterialTable)
         reg = [_regularized_spec(s, alpha) for s in self.specs]
-        table.specs = [*self.specs, *reg]
-        table._bsdfs = [*self._bsdfs, *(_make(s) for s in reg)]
-        table.shape_material = self.shape_material
-        device = self.shape_material.device
-        table._albedo = torch.cat([self._albedo, self._albedo])
-        table._delta_only = torch.tensor([b.delta_only for b in table._bsdfs], device=device)
+        table._setup([*self.specs, *reg], self.shape_material)
         table._num_regularized = sum(r is not s for r, s in zip(reg, self.specs, strict=True))
         return table
 
@@ -253,35 +313,82 @@ class MaterialTable:
         """Material ids of shapes (-1 stays -1)."""
         if self.shape_material.numel() == 0:
             return torch.zeros_like(shape_id)
-        return torch.where(shape_id >= 0, self.shape_material[shape_id.clamp(min=0)], -1)
+        return torch.where(shape_id >= 0, self.shape_material.index_select(0, shape_id.clamp(min=0)), -1)
 
     def albedo(self, mat: torch.Tensor) -> torch.Tensor:
         """(N,3) G-buffer albedo (diffuse reflectance, or the specular colour of metals; 0 for -1)."""
-        a = self._albedo[mat.clamp(min=0)]
+        a = self._albedo.index_select(0, mat.clamp(min=0))
         return torch.where((mat >= 0)[:, None], a, torch.zeros_like(a))
 
     def delta_only(self, mat: torch.Tensor) -> torch.Tensor:
         """(N,) True where the material has only delta lobes (next-event estimation cannot help)."""
-        return self._delta_only[mat.clamp(min=0)] & (mat >= 0)
+        return self._delta_only.index_select(0, mat.clamp(min=0)) & (mat >= 0)
 
-    def _groups(self, mat: torch.Tensor):
-        for m in torch.unique(mat).tolist():
-            if m >= 0:
-                yield m, (mat == m).nonzero().flatten()
+    def _groups(self, mat: torch.Tensor) -> Iterator[tuple[_Bsdf, torch.Tensor | None, Colours]]:
+        """Per kind present: its BSDF, the lanes (None: every lane) and their colour rows.
+
+        One host synchronisation (the per-kind lane counts) per call; a batch of one kind is
+        shaded in place, without gathering or scattering lanes.
+        """
+        n = mat.shape[0]
+        if n == 0:
+            return
+        safe = mat.clamp(min=0)
+        kind = torch.where(mat >= 0, self._kind_of.index_select(0, safe), -1)
+        if len(self._kinds) == 1:
+            missing = int((kind < 0).sum())
+            counts = [missing, n - missing]
+        else:
+            counts = torch.bincount(kind + 1, minlength=len(self._kinds) + 1).tolist()
+        rows = self._row_of.index_select(0, safe)
+        for k, count in enumerate(counts[1:]):
+            if count == 0:
+                continue
+            table = self._kind_colours[k]
+            if count == n:
+                single = next(iter(table.values())).shape[0] == 1 if table else True
+                colours = {name: t[0] if single else t.index_select(0, rows) for name, t in table.items()}
+                yield self._kinds[k], None, colours
+                continue
+            idx = (kind == k).nonzero().flatten()
+            if table and next(iter(table.values())).shape[0] == 1:
+                colours = {name: t[0] for name, t in table.items()}
+            else:
+                r = rows.index_select(0, idx)
+                colours = {name: t.index_select(0, r) for name, t in table.items()}
+            yield self._kinds[k], idx, colours
 
     def eval(self, mat: torch.Tensor, wo: torch.Tensor, wi: torch.Tensor) -> torch.Tensor:
         """(N,3) ``f(wo, wi) |cos theta_i|`` per lane (0 for material -1)."""
-        out = torch.zeros_like(wo)
-        for m, idx in self._groups(mat):
-            out[idx] = self._bsdfs[m].eval(wo[idx], wi[idx]).to(out.dtype)
-        return torch.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
+        return self.eval_pdf(mat, wo, wi, with_pdf=False)[0]
 
     def pdf(self, mat: torch.Tensor, wo: torch.Tensor, wi: torch.Tensor) -> torch.Tensor:
         """(N,) solid-angle density with which :meth:`sample` would choose ``wi``."""
         out = torch.zeros_like(wo[:, 0])
-        for m, idx in self._groups(mat):
-            out[idx] = self._bsdfs[m].pdf(wo[idx], wi[idx]).to(out.dtype)
+        for bsdf, idx, c in self._groups(mat):
+            if idx is None:
+                out = bsdf.pdf(wo, wi, c).to(out.dtype)
+            else:
+                out[idx] = bsdf.pdf(wo[idx], wi[idx], c).to(out.dtype)
         return torch.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
+
+    def eval_pdf(
+        self, mat: torch.Tensor, wo: torch.Tensor, wi: torch.Tensor, with_pdf: bool = True
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """:meth:`eval` and (if ``with_pdf``) :meth:`pdf` of the same lanes, grouped once."""
+        f = torch.zeros_like(wo)
+        pdf = torch.zeros_like(wo[:, 0]) if with_pdf else None
+        for bsdf, idx, c in self._groups(mat):
+            if idx is None:
+                f = bsdf.eval(wo, wi, c).to(f.dtype).expand_as(wo)
+                if pdf is not None:
+                    pdf = bsdf.pdf(wo, wi, c).to(pdf.dtype)
+            else:
+                f[idx] = bsdf.eval(wo[idx], wi[idx], c).to(f.dtype)
+                if pdf is not None:
+                    pdf[idx] = bsdf.pdf(wo[idx], wi[idx], c).to(pdf.dtype)
+        f = torch.nan_to_num(f, nan=0.0, posinf=0.0, neginf=0.0)
+        return f, None if pdf is None else torch.nan_to_num(pdf, nan=0.0, posinf=0.0, neginf=0.0)
 
     def sample(self, mat: torch.Tensor, wo: torch.Tensor, u_lobe: torch.Tensor, u: torch.Tensor) -> BSDFSample:
         """Sample ``wi`` per lane with the lane's material; invalid lanes have weight 0 and pdf 0."""
@@ -290,8 +397,13 @@ class MaterialTable:
         pdf = torch.zeros_like(wo[:, 0])
         valid = torch.zeros(n, dtype=torch.bool, device=wo.device)
         delta = torch.zeros(n, dtype=torch.bool, device=wo.device)
-        for m, idx in self._groups(mat):
-            s = self._bsdfs[m].sample(wo[idx], u_lobe[idx], u[idx])
+        for bsdf, idx, c in self._groups(mat):
+            if idx is None:
+                s = bsdf.sample(wo, u_lobe, u, c)
+                wi, weight, pdf = s.wi.to(wo.dtype), s.weight.to(wo.dtype).expand_as(wo), s.pdf.to(wo.dtype)
+                valid, delta = s.valid, s.delta
+                continue
+            s = bsdf.sample(wo[idx], u_lobe[idx], u[idx], c)
             wi[idx], weight[idx], pdf[idx] = s.wi.to(wo.dtype), s.weight.to(wo.dtype), s.pdf.to(wo.dtype)
             valid[idx], delta[idx] = s.valid, s.delta
         ok = valid & torch.isfinite(weight).all(1) & torch.isfinite(wi).all(1) & (pdf > 0)

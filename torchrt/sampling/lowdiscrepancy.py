@@ -72,8 +72,10 @@ def sobol_2d(index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     x = reverse_bits32(index)
     y = torch.zeros_like(index)
     i = index & _MASK
-    for k in range(32):
-        y = y ^ torch.where(((i >> k) & 1) == 1, _SOBOL_DIM1[k], 0)
+    # Only the index bits that occur contribute (one host sync: 4 bits at 16 spp instead of 32).
+    bits = int(i.max()).bit_length() if i.numel() else 0
+    for k in range(bits):
+        y = y ^ (((i >> k) & 1) * _SOBOL_DIM1[k])
     return x, y
 
 

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import torch
 
-from torchrt.sampling.hashing import hash_uniform, pcg_hash
+from torchrt.sampling.hashing import hash_uniform, pcg_hash, pcg_hash_int
 from torchrt.sampling.lowdiscrepancy import (
     owen_scramble,
     permutation_element,
@@ -59,8 +59,18 @@ _MASK = 0xFFFFFFFF
 
 def _seed(pixel: torch.Tensor, dim: int, seed: int, salt: int) -> torch.Tensor:
     """A 32-bit hash of (pixel, dimension, seed, salt): the scrambling seed of one dimension pair."""
-    h = pcg_hash(torch.tensor((seed * 0x9E3779B9 + dim * 0x85EBCA6B + salt) & _MASK, dtype=torch.int64))
-    return pcg_hash((pcg_hash(pixel & _MASK) ^ h ^ ((pixel >> 32) & _MASK)) & _MASK)
+    return _seeds(_pixel_hash(pixel)[..., None], [dim], seed, salt)[..., 0]
+
+
+def _pixel_hash(pixel: torch.Tensor) -> torch.Tensor:
+    """The per-pixel part of :func:`_seed`, shared by every dimension pair."""
+    return pcg_hash(pixel & _MASK) ^ ((pixel >> 32) & _MASK)
+
+
+def _seeds(pixel_hash: torch.Tensor, dims: list[int], seed: int, salt: int) -> torch.Tensor:
+    """:func:`_seed` of several dimension pairs: (..., len(dims)) from a (..., 1) ``pixel_hash``."""
+    h = [pcg_hash_int((seed * 0x9E3779B9 + d * 0x85EBCA6B + salt) & _MASK) for d in dims]
+    return pcg_hash(pixel_hash ^ torch.tensor(h, dtype=torch.int64, device=pixel_hash.device))
 
 
 @dataclass(frozen=True)
@@ -115,6 +125,26 @@ class Sampler:
         x = owen_scramble(x, _seed(pixel, dim, self.seed, 4))
         y = owen_scramble(y, _seed(pixel, dim, self.seed, 5))
         return torch.stack([to_unit_float(x), to_unit_float(y)], 1)
+
+    def get_pairs(self, pixel: torch.Tensor, index: torch.Tensor | int, dim: int, count: int) -> torch.Tensor:
+        """Dimensions ``dim .. dim + 2 count - 1`` at once: (N, 2 count), equal to ``count`` calls of :meth:`get_2d`.
+
+        The independent, Sobol and pmj02 samplers compute all pairs in one pass over
+        (N, count) tensors (the per-pixel hashes shared), which is what a bounce asks for.
+        """
+        idx = torch.as_tensor(index, dtype=torch.int64, device=pixel.device).expand(pixel.shape)
+        if self.name == "independent":
+            return hash_uniform(pixel, idx, list(range(dim, dim + 2 * count)), self.seed)
+        if self.name not in ("sobol", "pmj02"):
+            return torch.cat([self.get_2d(pixel, idx, dim + 2 * k) for k in range(count)], 1)
+        dims = [dim + 2 * k for k in range(count)]
+        base = _pixel_hash(pixel)[:, None]
+        idx = idx[:, None].expand(-1, count)
+        shuffled = owen_scramble(idx, _seeds(base, dims, self.seed, 3)) if self.name == "sobol" else idx
+        x, y = sobol_2d(shuffled)
+        x = to_unit_float(owen_scramble(x, _seeds(base, dims, self.seed, 4)))
+        y = to_unit_float(owen_scramble(y, _seeds(base, dims, self.seed, 5)))
+        return torch.stack([x, y], 2).reshape(pixel.shape[0], 2 * count)
 
     def get_1d(self, pixel: torch.Tensor, index: torch.Tensor | int, dim: int) -> torch.Tensor:
         """Dimension ``dim`` of sample ``index``: the first of the pair starting at ``dim``."""

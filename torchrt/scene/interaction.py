@@ -26,20 +26,20 @@ def surface_interaction(
     tid = prim.clamp(max=max(num_tri - 1, 0))
     zeros = torch.zeros_like(origins)
     if num_tri:
-        tri = prims.triangles[tid]
+        tri = prims.triangles.index_select(0, tid)
         b1, b2 = hits.uv[:, 0:1], hits.uv[:, 1:2]
         p_tri = (1 - b1 - b2) * tri[:, 0] + b1 * tri[:, 1] + b2 * tri[:, 2]
         n_tri = torch.nn.functional.normalize(torch.linalg.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), dim=1)
-        nv = prims.triangle_normals[tid]
+        nv = prims.triangle_normals.index_select(0, tid)
         ns_tri = torch.nn.functional.normalize((1 - b1 - b2) * nv[:, 0] + b1 * nv[:, 1] + b2 * nv[:, 2], dim=1)
-        ns_tri = torch.where(prims.triangle_has_normals[tid][:, None], ns_tri, n_tri)
+        ns_tri = torch.where(prims.triangle_has_normals.index_select(0, tid)[:, None], ns_tri, n_tri)
     else:
         p_tri = n_tri = ns_tri = zeros
     is_sph = valid & ~is_tri
     num_sph = prims.sphere_center.shape[0]
     if num_sph:
         sid = (prim - num_tri).clamp(0, num_sph - 1)
-        c, r = prims.sphere_center[sid], prims.sphere_radius[sid][:, None]
+        c, r = prims.sphere_center.index_select(0, sid), prims.sphere_radius.index_select(0, sid)[:, None]
         p_ray = origins + hits.t.nan_to_num(posinf=0.0)[:, None] * directions
         n_sph = torch.nn.functional.normalize(p_ray - c, dim=1)
         p_sph = c + r * n_sph
@@ -48,5 +48,5 @@ def surface_interaction(
     p = torch.where(is_tri[:, None], p_tri, torch.where(is_sph[:, None], p_sph, zeros))
     n = torch.where(is_tri[:, None], n_tri, torch.where(is_sph[:, None], n_sph, zeros))
     ns = torch.where(is_tri[:, None], ns_tri, torch.where(is_sph[:, None], n_sph, zeros))
-    shape = torch.where(valid, prims.prim_shape[prim] if prims.prim_shape.numel() else prim, -1)
+    shape = torch.where(valid, prims.prim_shape.index_select(0, prim) if prims.prim_shape.numel() else prim, -1)
     return SurfaceInteraction(p, n, ns, shape, valid)

@@ -5,7 +5,7 @@ import pytest
 import torch
 from scipy import stats
 
-from torchrt.sampling.hashing import hash_uniform, pcg_hash
+from torchrt.sampling.hashing import hash_uniform, pcg_hash, pcg_hash_int
 
 N = 100_000
 P_MIN = 1e-3
@@ -150,3 +150,12 @@ def test_2d_uniform_pairs(seed: int, sample: int) -> None:
     counts = np.histogram2d(u0, u1, bins=10, range=[[0.0, 1.0], [0.0, 1.0]])[0].ravel()
     assert counts.sum() == N
     assert float(stats.chisquare(counts).pvalue) > P_MIN
+
+
+def test_list_of_dimensions_equals_one_call_each() -> None:
+    pixel = torch.arange(500) * 2654435761 + (1 << 33)
+    for sample in (torch.arange(500) * 7, 3):
+        block = hash_uniform(pixel, sample, [2, 3, 9], seed=5)
+        for j, d in enumerate((2, 3, 9)):
+            assert torch.equal(block[:, j], hash_uniform(pixel, sample, d, seed=5))
+    assert pcg_hash_int(12345) == int(pcg_hash(torch.tensor([12345]))[0])

@@ -161,3 +161,15 @@ def test_convergence_slopes(integrand, steeper):
     assert -0.6 < _rmse_slope("independent", f, exact) < -0.4
     for name in ("sobol", "pmj02"):
         assert _rmse_slope(name, f, exact) < steeper, name
+
+
+@pytest.mark.parametrize("name", SAMPLER_TYPES)
+def test_get_pairs_equals_get_2d(name):
+    """A bounce's dimensions drawn at once are the pairs ``get_2d`` gives, bit for bit."""
+    s = Sampler(name, spp=16, seed=7, width=40, height=30)
+    pixel = torch.arange(1200) * 3 % 1200
+    index = torch.arange(1200) % 23
+    block = s.get_pairs(pixel, index, 6, 4)
+    assert block.shape == (1200, 8)
+    for k in range(4):
+        assert torch.equal(block[:, 2 * k : 2 * k + 2], s.get_2d(pixel, index, 6 + 2 * k))

@@ -193,6 +193,10 @@ def _make(spec: MaterialSpec) -> _Bsdf:
     return _from_module(spec)
 
 
+#: Parameters that only name where others came from (a conductor's ``material`` gave its eta and k).
+_DESCRIPTIVE = frozenset({"material"})
+
+
 def _kind(spec: MaterialSpec) -> tuple[Hashable, Colours]:
     """A material's kind (its type and scalar parameters) and its colour (tensor) parameters.
 
@@ -205,6 +209,8 @@ def _kind(spec: MaterialSpec) -> tuple[Hashable, Colours]:
     key: list[Hashable] = [spec.type]
     colours: Colours = {}
     for name, value in sorted(spec.params.items()):
+        if name in _DESCRIPTIVE:
+            continue
         if isinstance(value, torch.Tensor):
             colours[name] = value.detach().reshape(-1)
             key.append((name, tuple(colours[name].shape)))

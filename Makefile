@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml setup.py torchrt/geometry/csrc/rays.cpp torchrt/geometr
 setup: $(STAMP)
 
 render: $(STAMP)
-	$(BIN)/torchrt render demo --spp 4 --png out/demo.png
+	$(BIN)/torchrt render demo -o out/demo.exr --png out/demo.png
 
 test: $(STAMP)
 	$(BIN)/ruff check .

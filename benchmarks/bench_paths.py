@@ -111,13 +111,16 @@ def rel_mse(img: torch.Tensor, ref: torch.Tensor, eps: float = 0.01) -> float:
 
 
 @contextmanager
-def ray_query_time() -> Iterator[dict[str, float]]:
-    """Seconds spent inside ``Scene.trace`` and ``Scene.occluded`` while the block runs."""
-    spent = {"trace": 0.0, "occluded": 0.0}
-    originals = {name: getattr(torchrt.Scene, name) for name in spent}
+def stage_time() -> Iterator[dict[str, float]]:
+    """Seconds spent in ``Scene.trace``, ``Scene.occluded`` and the film (``Accumulator.add``) while the block runs."""
+    from torchrt.film.accumulator import Accumulator
+
+    owners = {"trace": torchrt.Scene, "occluded": torchrt.Scene, "add": Accumulator}
+    spent = dict.fromkeys(owners, 0.0)
+    originals = {name: getattr(owner, name) for name, owner in owners.items()}
 
     def timed(name: str) -> Any:
-        def call(self: torchrt.Scene, *a: Any, **k: Any) -> Any:
+        def call(self: Any, *a: Any, **k: Any) -> Any:
             t0 = time.perf_counter()
             try:
                 return originals[name](self, *a, **k)
@@ -126,35 +129,36 @@ def ray_query_time() -> Iterator[dict[str, float]]:
 
         return call
 
-    for name in spent:
-        setattr(torchrt.Scene, name, timed(name))
+    for name, owner in owners.items():
+        setattr(owner, name, timed(name))
     try:
         yield spent
     finally:
         for name, fn in originals.items():
-            setattr(torchrt.Scene, name, fn)
+            setattr(owners[name], name, fn)
 
 
 def throughput(mi: Any, quick: bool) -> list[str]:
     res = 128 if quick else 256
     rows = [
-        "| max depth | torchrt Msamples/s | Mitsuba Msamples/s | ratio | torchrt time in trace / occluded |",
+        "| max depth | torchrt Msamples/s | Mitsuba Msamples/s | ratio | torchrt time in trace / occluded / film |",
         "|---:|---:|---:|---:|---:|",
     ]
     scene = torchrt.load_scene(ROOT / "scenes" / "cornell_box.xml", res=res)
     for depth in (5, 8):
         spp = 4 if quick else 16
-        _tr_render(scene, 1, max_depth=depth)
-        _tr_render(scene, 2, max_depth=depth)
-        _, t_tr = _tr_render(scene, spp, max_depth=depth)
-        with ray_query_time() as spent:
-            _, t_prof = _tr_render(scene, spp, max_depth=depth)
+        opts = {"max_depth": depth, "sampler": "independent"}  # Mitsuba's sampler here
+        _tr_render(scene, 1, **opts)
+        _tr_render(scene, 2, **opts)
+        _, t_tr = _tr_render(scene, spp, **opts)
+        with stage_time() as spent:
+            _, t_prof = _tr_render(scene, spp, **opts)
         mscene = mi.load_dict(to_mitsuba(mi, scene, spp, depth))
         _mi_render(mi, mscene, spp)
         mi_spp = 4 * spp
         _, t_mi = _mi_render(mi, mscene, mi_spp, seed=1)
         a, b = res * res * spp / t_tr / 1e6, res * res * mi_spp / t_mi / 1e6
-        share = f"{spent['trace'] / t_prof:.0%} / {spent['occluded'] / t_prof:.0%}"
+        share = " / ".join(f"{spent[k] / t_prof:.0%}" for k in ("trace", "occluded", "add"))
         rows.append(f"| {depth} | {a:.3f} | {b:.2f} | {a / b:.1%} | {share} |")
         print(rows[-1], flush=True)
     return rows

@@ -138,6 +138,9 @@ def _render(args: argparse.Namespace) -> int:
         )
         integrator = "eyelight"
     seed = args.seed if args.seed is not None else opts.get("seed", 0)
+    from torchrt.sampling.samplers import resolve_sampler
+
+    args.sampler = resolve_sampler(args.sampler, scene)  # what the EXR metadata and the summary name
     t0 = time.perf_counter()
     if args.accel is not None:
         os.environ["TORCHRT_ACCEL"] = args.accel  # scenes that frames and passes load in this process too
@@ -179,7 +182,8 @@ def _render(args: argparse.Namespace) -> int:
     rate = float(out["spp"].sum()) / max(elapsed, 1e-9)
     where = ", ".join(str(p) for p in written) or "nothing written (give -o or --png)"
     print(
-        f"{cam.width}x{cam.height}, {spp} spp, {integrator}, rays: {scene.accel}: {elapsed:.2f} s "
+        f"{cam.width}x{cam.height}, {spp} spp, {integrator}, {args.sampler} sampler, rays: {scene.accel}: "
+        f"{elapsed:.2f} s "
         f"({rate:,.0f} samples/s) -> {where}"
     )
     return 0
@@ -283,7 +287,10 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument(
         "--integrator", choices=integrator_names(), help="default: the scene's when it exists, else eyelight"
     )
-    r.add_argument("--sampler", default="independent", choices=SAMPLERS)
+    from torchrt.sampling.samplers import DEFAULT_SAMPLER
+
+    r.add_argument("--sampler", choices=SAMPLERS,
+                   help=f"sample generator (default: the scene's, else {DEFAULT_SAMPLER}; zsobol is blue noise)")
     r.add_argument("--max-depth", type=int, help="path tracer: longest path (-1 unbounded; default: the scene's)")
     r.add_argument("--light-sampler", choices=LIGHT_SAMPLERS, help="path/direct: light selection (default power)")
     r.add_argument("--sphere-sampling", choices=SPHERE_SAMPLING, help="path/direct: sphere lights (default cone)")

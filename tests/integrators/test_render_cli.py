@@ -1,6 +1,8 @@
 from __future__ import annotations
 
+import warnings
 import zlib
+from pathlib import Path
 
 import pytest
 import torch
@@ -106,7 +108,7 @@ def test_cli_scene_file_with_overrides(tmp_path, capsys):
            "--set", "camera.fov=30", "--png", str(png)]  # fmt: skip
     done = subprocess.run(cmd, capture_output=True, text=True, timeout=300, check=False)
     assert done.returncode == 0, done.stderr
-    assert "24x16, 1 spp, path, rays: native" in done.stdout and str(png) in done.stdout
+    assert "24x16, 1 spp, path, independent sampler, rays: native" in done.stdout and str(png) in done.stdout
     assert png.read_bytes()[:4] == b"\x89PNG"
     assert main(["info", str(cornell)]) == 0
     info = capsys.readouterr().out
@@ -152,3 +154,62 @@ def test_cli_accel_choice_is_reported_and_gives_the_same_image(tmp_path, capsys,
         images[accel] = read_exr(out)
     for name, value in images["native"].items():
         assert torch.equal(value, images["tensor"][name]), name
+
+
+def _scene_with_sampler(tmp_path, sampler):
+    import json
+
+    desc = json.loads((Path(__file__).parents[2] / "scenes" / "cornell_box.json").read_text())
+    desc.setdefault("render", {}).pop("sampler", None)
+    if sampler is not None:
+        desc["render"]["sampler"] = sampler
+    path = tmp_path / f"cornell_{sampler}.json"
+    path.write_text(json.dumps(desc))
+    return path
+
+
+def test_the_scene_names_the_sampler_else_sobol(tmp_path):
+    from torchrt.scene import load_scene
+
+    silent = load_scene(_scene_with_sampler(tmp_path, None), resolution=[8, 6])
+    named = load_scene(_scene_with_sampler(tmp_path, "pmj02"), resolution=[8, 6])
+    for scene, want, other in ((silent, "sobol", "pmj02"), (named, "pmj02", "sobol")):
+        got = render(scene, spp=2, max_depth=3)["color"]
+        assert torch.equal(got, render(scene, spp=2, max_depth=3, sampler=want)["color"])
+        assert not torch.equal(got, render(scene, spp=2, max_depth=3, sampler=other)["color"])
+
+
+def test_mitsuba_sampler_names_map_with_a_note(tmp_path):
+    from torchrt.scene import load_scene
+
+    path = _scene_with_sampler(tmp_path, "multijitter")
+    note = r"cornell_multijitter\.json: render\.sampler: Mitsuba's 'multijitter'.*'pmj02'"
+    with pytest.warns(UserWarning, match=note):
+        scene = load_scene(path, resolution=[8, 6])
+    assert scene.render_options["sampler"] == "pmj02"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert load_scene(_scene_with_sampler(tmp_path, "stratified")).render_options["sampler"] == "stratified"
+
+
+def test_cli_renders_with_the_scene_sampler(tmp_path, capsys):
+    path = _scene_with_sampler(tmp_path, "pmj02")
+    exr = tmp_path / "c.exr"
+    assert main(["render", str(path), "--spp", "1", "--resolution", "8x6", "-o", str(exr)]) == 0
+    from torchrt.io.exr import read_exr_metadata
+
+    assert "path, pmj02 sampler" in capsys.readouterr().out
+    assert read_exr_metadata(exr)["sampler"] == "pmj02"
+
+
+def test_demo_is_a_lit_path_traced_scene():
+    scene = demo_scene(32, 24)
+    assert scene.render_options["integrator"] == "path" and scene.render_options["spp"] == 16
+    out = render(scene, spp=2)
+    color = out["color"][0]
+    assert bool(torch.isfinite(color).all())
+    ground = out["mesh_id"][0, 0] == 0
+    assert float(color.mean(0)[ground].mean()) > 0.05  # lit by the area light and the sky
+    sky = out["mesh_id"][0, 0] < 0
+    sky_color = color[:, sky].median(1).values  # the constant sky (edge pixels average in some geometry)
+    torch.testing.assert_close(sky_color, torch.tensor([0.25, 0.3, 0.4]), rtol=1e-5, atol=1e-6)

@@ -17,6 +17,7 @@ from torchrt.film.accumulator import Accumulator
 from torchrt.rendering.render import with_motion
 from torchrt.rendering.settings import RenderSettings
 from torchrt.rendering.shading import Shader
+from torchrt.sampling.samplers import resolve_sampler
 
 __all__ = ["SampleBlock", "block_shader", "merge_samples", "render_samples"]
 
@@ -55,6 +56,7 @@ def block_shader(scene: Any, spp: int, **kwargs: Any) -> Shader:
     kwargs.pop("checkpoint_every", None)
     kwargs.pop("progress", None)
     camera = kwargs.pop("camera", None)
+    kwargs["sampler"] = resolve_sampler(kwargs.get("sampler"), scene)
     return Shader(scene, RenderSettings.from_kwargs(int(spp), **kwargs), camera)
 
 

@@ -20,6 +20,7 @@ from torchrt.film.checkpoint import Checkpointer
 from torchrt.film.passes import run_adaptive, run_uniform
 from torchrt.rendering.settings import RenderSettings
 from torchrt.rendering.shading import Shader
+from torchrt.sampling.samplers import resolve_sampler
 
 __all__ = ["RenderInterrupted", "render", "render_settings", "with_motion"]
 
@@ -37,7 +38,7 @@ def render(
     scene: Any,
     spp: int = 1,
     integrator: str = "path",
-    sampler: str = "independent",
+    sampler: str | None = None,
     seed: int = 0,
     frame: int = 0,
     camera: object | None = None,
@@ -61,7 +62,9 @@ def render(
         spp: samples per pixel (>= 1), each with its own sub-pixel jitter; with ``adaptive``
             in budget mode, the average (the total is ``spp x pixels``, exactly).
         integrator: a registered integrator (``path``, ``direct``, ``eyelight``, ``ao``).
-        sampler: one of :data:`~torchrt.rendering.settings.SAMPLERS`.
+        sampler: one of :data:`~torchrt.rendering.settings.SAMPLERS`; ``None``: the scene file's
+            (Mitsuba names mapped, :data:`~torchrt.sampling.samplers.MITSUBA_SAMPLERS`), else
+            :data:`~torchrt.sampling.samplers.DEFAULT_SAMPLER` (Owen-scrambled Sobol).
         seed: seed of the counter-based random numbers; the same seed gives the same image.
         frame: frame index (decorrelates the random numbers of animation frames).
         camera: a :class:`~torchrt.camera.PerspectiveCamera` overriding the scene's.
@@ -115,6 +118,7 @@ def render(
             names), spp < 1, no camera, or a checkpoint made by a different render.
         RenderInterrupted: Ctrl-C during the render (after the checkpoint, if any, is written).
     """
+    sampler = resolve_sampler(sampler, scene)
     settings = RenderSettings(
         spp=int(spp), integrator=integrator, sampler=sampler, seed=seed, frame=frame, adaptive=adaptive, clamp=clamp,
         clamp_mode=clamp_mode, clamp_indirect_only=clamp_indirect_only, outliers=outliers, options=options,

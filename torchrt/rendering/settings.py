@@ -16,7 +16,7 @@ from torchrt.film.adaptive import AdaptiveOptions
 from torchrt.film.fireflies import CLAMP_MODES
 from torchrt.integrators import get_integrator, integrator_names
 from torchrt.keys import describe
-from torchrt.sampling.samplers import SAMPLER_TYPES
+from torchrt.sampling.samplers import DEFAULT_SAMPLER, SAMPLER_TYPES
 
 __all__ = ["OUTLIER_METHODS", "SAMPLERS", "RenderSettings"]
 
@@ -25,7 +25,7 @@ SAMPLERS = SAMPLER_TYPES
 OUTLIER_METHODS = (None, "zirr", "decoro")
 #: Arguments of a render that are not integrator options, with their defaults.
 _RENDER_ARGUMENTS: dict[str, Any] = {
-    "integrator": "path", "sampler": "independent", "seed": 0, "frame": 0, "adaptive": None, "clamp": None,
+    "integrator": "path", "sampler": DEFAULT_SAMPLER, "seed": 0, "frame": 0, "adaptive": None, "clamp": None,
     "clamp_mode": "luminance", "clamp_indirect_only": False, "outliers": None, "batch_lanes": 1 << 18,
 }  # fmt: skip
 
@@ -65,7 +65,7 @@ class RenderSettings:
 
     spp: int = 1
     integrator: str = "path"
-    sampler: str = "independent"
+    sampler: str = DEFAULT_SAMPLER
     seed: int = 0
     frame: int = 0
     adaptive: AdaptiveOptions | None = None

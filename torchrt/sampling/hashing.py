@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import torch
 
-__all__ = ["hash_uniform", "pcg_hash", "pcg_hash_int"]
+__all__ = ["hash_uniform", "pcg_hash", "pcg_hash_i32", "pcg_hash_int", "signed32"]
 
 _MASK = 0xFFFFFFFF
 
@@ -66,27 +66,29 @@ def hash_uniform(
     # int64 state and the 32-bit arithmetic below would overflow.
     pixel = torch.as_tensor(pixel).to(torch.int64)
     dims = [dim] if isinstance(dim, int) else list(dim)
-    first = [_signed32(pcg_hash_int((seed * 0x9E3779B9 + d) & _MASK)) for d in dims]
+    first = [signed32(pcg_hash_int((seed * 0x9E3779B9 + d) & _MASK)) for d in dims]
     sample = torch.as_tensor(sample, dtype=torch.int64, device=pixel.device)
     # The same bits as pcg_hash, computed in wrapping int32 arithmetic (half the memory traffic).
     word = ((pixel & _MASK) ^ ((pixel >> 32) & _MASK)).to(torch.int32)[..., None]
     sample = sample.to(torch.int32)
     if sample.dim():
         sample = sample[..., None]
-    h = _pcg_hash32(torch.tensor(first, dtype=torch.int32, device=pixel.device) ^ sample)
-    h = _pcg_hash32(h ^ word)
+    h = pcg_hash_i32(torch.tensor(first, dtype=torch.int32, device=pixel.device) ^ sample)
+    h = pcg_hash_i32(h ^ word)
     out = ((h >> 8) & 0xFFFFFF).to(torch.float32) * (1.0 / (1 << 24))
     return out[..., 0] if isinstance(dim, int) else out
 
 
-def _signed32(x: int) -> int:
+def signed32(x: int) -> int:
+    """A uint32 value as the int32 with the same bits (for wrapping int32 arithmetic)."""
+    x &= _MASK
     return x - (1 << 32) if x >= 1 << 31 else x
 
 
-_A32, _B32, _C32 = _signed32(747796405), _signed32(2891336453), _signed32(277803737)
+_A32, _B32, _C32 = signed32(747796405), signed32(2891336453), signed32(277803737)
 
 
-def _pcg_hash32(x: torch.Tensor) -> torch.Tensor:
+def pcg_hash_i32(x: torch.Tensor) -> torch.Tensor:
     """:func:`pcg_hash` on int32 tensors holding uint32 bits (wrapping multiply, masked right shifts)."""
     state = x * _A32 + _B32
     shift = ((state >> 28) & 15) + 4

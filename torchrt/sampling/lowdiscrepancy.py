@@ -14,15 +14,18 @@ from __future__ import annotations
 
 import torch
 
-from torchrt.sampling.hashing import pcg_hash
+from torchrt.sampling.hashing import pcg_hash, signed32
 
 __all__ = [
     "owen_scramble",
+    "owen_scramble_i32",
     "permutation_element",
     "radical_inverse",
     "reverse_bits32",
     "scrambled_radical_inverse",
     "sobol_2d",
+    "sobol_2d_i32",
+    "to_i32",
     "to_unit_float",
 ]
 
@@ -33,6 +36,24 @@ for _ in range(31):
     _SOBOL_DIM1.append(_SOBOL_DIM1[-1] ^ (_SOBOL_DIM1[-1] >> 1))
 
 
+def to_i32(x: torch.Tensor) -> torch.Tensor:
+    """int64 tensors holding uint32 values as int32 bits (int32 passes through)."""
+    return x if x.dtype == torch.int32 else (x & _MASK).to(torch.int32)
+
+
+def _to64(x: torch.Tensor) -> torch.Tensor:
+    return x.to(torch.int64) & _MASK
+
+
+def _reverse_bits_i32(x: torch.Tensor) -> torch.Tensor:
+    """:func:`reverse_bits32` on int32 tensors holding uint32 bits (right shifts masked)."""
+    x = ((x >> 1) & 0x55555555) | ((x & 0x55555555) << 1)
+    x = ((x >> 2) & 0x33333333) | ((x & 0x33333333) << 2)
+    x = ((x >> 4) & 0x0F0F0F0F) | ((x & 0x0F0F0F0F) << 4)
+    x = ((x >> 8) & 0x00FF00FF) | ((x & 0x00FF00FF) << 8)
+    return ((x >> 16) & 0xFFFF) | (x << 16)
+
+
 def reverse_bits32(x: torch.Tensor) -> torch.Tensor:
     """Reverse the 32 bits of each value (int64 tensor holding unsigned 32-bit values).
 
@@ -40,48 +61,60 @@ def reverse_bits32(x: torch.Tensor) -> torch.Tensor:
         >>> hex(int(reverse_bits32(torch.tensor([1]))[0]))
         '0x80000000'
     """
-    x = x & _MASK
-    x = ((x >> 1) & 0x55555555) | ((x & 0x55555555) << 1)
-    x = ((x >> 2) & 0x33333333) | ((x & 0x33333333) << 2)
-    x = ((x >> 4) & 0x0F0F0F0F) | ((x & 0x0F0F0F0F) << 4)
-    x = ((x >> 8) & 0x00FF00FF) | ((x & 0x00FF00FF) << 8)
-    return ((x >> 16) | (x << 16)) & _MASK
+    return _to64(_reverse_bits_i32(to_i32(x)))
+
+
+_LK = [signed32(c) for c in (0x6C50B47C, 0xB82F1E52, 0xC7AFE638, 0x8D22F6E6)]
 
 
 def _laine_karras(x: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
-    """Burley's improved Laine-Karras hash: each bit depends only on the bits below it (an Owen tree in reverse)."""
-    x = (x + seed) & _MASK
-    x = x ^ ((x * 0x6C50B47C) & _MASK)
-    x = x ^ ((x * 0xB82F1E52) & _MASK)
-    x = x ^ ((x * 0xC7AFE638) & _MASK)
-    return x ^ ((x * 0x8D22F6E6) & _MASK)
+    """Burley's improved Laine-Karras hash (int32 bits): each bit depends only on the bits below it."""
+    x = x + seed
+    for c in _LK:
+        x = x ^ (x * c)
+    return x
+
+
+def owen_scramble_i32(x: torch.Tensor, seed: torch.Tensor) -> torch.Tensor:
+    """:func:`owen_scramble` on int32 bits, ``seed`` int32 bits (wrapping arithmetic, same results)."""
+    return _reverse_bits_i32(_laine_karras(_reverse_bits_i32(x), seed))
 
 
 def owen_scramble(x: torch.Tensor, seed: torch.Tensor | int) -> torch.Tensor:
     """Hash-based Owen scrambling of 32-bit fixed-point values (Burley 2020, Listing 3).
 
     A random binary tree of flips: bit ``k`` (from the top) is flipped by a hash of the bits above it,
-    which keeps every (0,m,2)-net a net while decorrelating its points.
+    which keeps every (0,m,2)-net a net while decorrelating its points. int64 in and out
+    (holding 32-bit values); the arithmetic runs on int32 bits.
     """
-    s = torch.as_tensor(seed, dtype=torch.int64, device=x.device) & _MASK
-    return reverse_bits32(_laine_karras(reverse_bits32(x), s))
+    s = torch.as_tensor(seed, dtype=torch.int64, device=x.device)
+    return _to64(owen_scramble_i32(to_i32(x), to_i32(s)))
+
+
+_SOBOL_DIM1_I32 = [signed32(v) for v in _SOBOL_DIM1]
+
+
+def sobol_2d_i32(index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`sobol_2d` on int32 bits."""
+    x = _reverse_bits_i32(index)
+    y = torch.zeros_like(index)
+    # Only the index bits that occur contribute (one host sync: 4 bits at 16 spp instead of 32).
+    top = int(index.min()) if index.numel() else 0
+    bits = 32 if top < 0 else (int(index.max()).bit_length() if index.numel() else 0)
+    for k in range(bits):
+        y = y ^ (((index >> k) & 1) * _SOBOL_DIM1_I32[k])
+    return x, y
 
 
 def sobol_2d(index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """The first two Sobol dimensions (van der Corput and Pascal) of ``index`` as 32-bit fixed point."""
-    x = reverse_bits32(index)
-    y = torch.zeros_like(index)
-    i = index & _MASK
-    # Only the index bits that occur contribute (one host sync: 4 bits at 16 spp instead of 32).
-    bits = int(i.max()).bit_length() if i.numel() else 0
-    for k in range(bits):
-        y = y ^ (((i >> k) & 1) * _SOBOL_DIM1[k])
-    return x, y
+    x, y = sobol_2d_i32(to_i32(index))
+    return _to64(x), _to64(y)
 
 
 def to_unit_float(x: torch.Tensor) -> torch.Tensor:
-    """32-bit fixed point to float32 in ``[0, 1)``, never 1.0 (24 bits kept)."""
-    return (x >> 8).to(torch.float32) * (1.0 / (1 << 24))
+    """32-bit fixed point (int64, or int32 bits) to float32 in ``[0, 1)``, never 1.0 (24 bits kept)."""
+    return ((x >> 8) & 0xFFFFFF).to(torch.float32) * (1.0 / (1 << 24))
 
 
 def permutation_element(i: torch.Tensor, n: int, seed: torch.Tensor) -> torch.Tensor:

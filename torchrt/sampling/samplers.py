@@ -38,39 +38,61 @@ from dataclasses import dataclass
 
 import torch
 
-from torchrt.sampling.hashing import hash_uniform, pcg_hash, pcg_hash_int
+from torchrt.sampling.hashing import hash_uniform, pcg_hash_i32, pcg_hash_int, signed32
 from torchrt.sampling.lowdiscrepancy import (
-    owen_scramble,
+    owen_scramble_i32,
     permutation_element,
     scrambled_radical_inverse,
-    sobol_2d,
+    sobol_2d_i32,
+    to_i32,
     to_unit_float,
 )
 
-__all__ = ["BOUNCE_DIMENSIONS", "CAMERA_DIMENSIONS", "SAMPLER_TYPES", "Sampler", "make_sampler"]
+__all__ = [
+    "BOUNCE_DIMENSIONS",
+    "CAMERA_DIMENSIONS",
+    "DEFAULT_SAMPLER",
+    "MITSUBA_SAMPLERS",
+    "SAMPLER_TYPES",
+    "Sampler",
+    "make_sampler",
+    "resolve_sampler",
+]
 
 #: Dimensions of the camera sample (pixel jitter, lens) and of every bounce.
 CAMERA_DIMENSIONS = 4
 BOUNCE_DIMENSIONS = 8
 SAMPLER_TYPES = ("independent", "stratified", "halton", "sobol", "pmj02", "zsobol")
+#: The sampler of a render whose call and scene name none: Owen-scrambled Sobol (Burley 2020).
+#: pbrt-v4 defaults to its blue-noise ``zsobol``; torchrt does not, because ``zsobol``'s points
+#: depend on the sample count fixed in advance, which adaptive and resumed renders do not have.
+DEFAULT_SAMPLER = "sobol"
+#: Mitsuba 3 sampler names and the torchrt sampler that renders them, with why when it is not the same.
+MITSUBA_SAMPLERS: dict[str, tuple[str, str | None]] = {
+    "independent": ("independent", None),
+    "stratified": ("stratified", None),
+    "multijitter": ("pmj02", "both are jittered samples stratified in 2D and in each 1D projection"),
+    "orthogonal": ("pmj02", "both stratify every 2D and 1D projection of a pixel's samples"),
+    "ldsampler": ("sobol", "both are scrambled (0,2)-sequences; Mitsuba's scrambles differently"),
+}
 _PERMUTATIONS4 = torch.tensor(list(__import__("itertools").permutations(range(4))), dtype=torch.int64)  # (24, 4)
 _MASK = 0xFFFFFFFF
 
 
 def _seed(pixel: torch.Tensor, dim: int, seed: int, salt: int) -> torch.Tensor:
-    """A 32-bit hash of (pixel, dimension, seed, salt): the scrambling seed of one dimension pair."""
-    return _seeds(_pixel_hash(pixel)[..., None], [dim], seed, salt)[..., 0]
+    """A 32-bit hash of (pixel, dimension, seed, salt): the scrambling seed of one dimension pair (int64)."""
+    return _seeds(_pixel_hash(pixel)[..., None], [dim], seed, salt)[..., 0].to(torch.int64) & _MASK
 
 
 def _pixel_hash(pixel: torch.Tensor) -> torch.Tensor:
-    """The per-pixel part of :func:`_seed`, shared by every dimension pair."""
-    return pcg_hash(pixel & _MASK) ^ ((pixel >> 32) & _MASK)
+    """The per-pixel part of :func:`_seed`, shared by every dimension pair (int32 bits)."""
+    return pcg_hash_i32(to_i32(pixel)) ^ to_i32(pixel >> 32)
 
 
 def _seeds(pixel_hash: torch.Tensor, dims: list[int], seed: int, salt: int) -> torch.Tensor:
-    """:func:`_seed` of several dimension pairs: (..., len(dims)) from a (..., 1) ``pixel_hash``."""
-    h = [pcg_hash_int((seed * 0x9E3779B9 + d * 0x85EBCA6B + salt) & _MASK) for d in dims]
-    return pcg_hash(pixel_hash ^ torch.tensor(h, dtype=torch.int64, device=pixel_hash.device))
+    """:func:`_seed` of several dimension pairs as int32 bits: (..., len(dims)) from a (..., 1) ``pixel_hash``."""
+    h = [signed32(pcg_hash_int((seed * 0x9E3779B9 + d * 0x85EBCA6B + salt) & _MASK)) for d in dims]
+    return pcg_hash_i32(pixel_hash ^ torch.tensor(h, dtype=torch.int32, device=pixel_hash.device))
 
 
 @dataclass(frozen=True)
@@ -119,12 +141,19 @@ class Sampler:
             y = scrambled_radical_inverse(3, idx, s1)
             return torch.stack([x, y], 1).float().clamp(max=1.0 - 2.0**-24)
         if self.name == "zsobol":
-            return self._zsobol(pixel, idx, dim)
-        shuffled = owen_scramble(idx, _seed(pixel, dim, self.seed, 3)) if self.name == "sobol" else idx
-        x, y = sobol_2d(shuffled)
-        x = owen_scramble(x, _seed(pixel, dim, self.seed, 4))
-        y = owen_scramble(y, _seed(pixel, dim, self.seed, 5))
-        return torch.stack([to_unit_float(x), to_unit_float(y)], 1)
+            return self._zsobol(pixel, idx, [dim])
+        return self._scrambled_sobol(pixel, idx, [dim])
+
+    def _scrambled_sobol(self, pixel: torch.Tensor, idx: torch.Tensor, dims: list[int]) -> torch.Tensor:
+        """``sobol`` and ``pmj02`` pairs starting at each of ``dims``: (N, 2 len(dims)), in int32 bits."""
+        base = _pixel_hash(pixel)[:, None]
+        index = to_i32(idx)[:, None].expand(-1, len(dims))
+        if self.name == "sobol":
+            index = owen_scramble_i32(index, _seeds(base, dims, self.seed, 3))
+        x, y = sobol_2d_i32(index)
+        x = to_unit_float(owen_scramble_i32(x, _seeds(base, dims, self.seed, 4)))
+        y = to_unit_float(owen_scramble_i32(y, _seeds(base, dims, self.seed, 5)))
+        return torch.stack([x, y], 2).reshape(pixel.shape[0], 2 * len(dims))
 
     def get_pairs(self, pixel: torch.Tensor, index: torch.Tensor | int, dim: int, count: int) -> torch.Tensor:
         """Dimensions ``dim .. dim + 2 count - 1`` at once: (N, 2 count), equal to ``count`` calls of :meth:`get_2d`.
@@ -135,44 +164,46 @@ class Sampler:
         idx = torch.as_tensor(index, dtype=torch.int64, device=pixel.device).expand(pixel.shape)
         if self.name == "independent":
             return hash_uniform(pixel, idx, list(range(dim, dim + 2 * count)), self.seed)
+        if self.name == "zsobol":
+            return self._zsobol(pixel, idx, list(range(dim, dim + 2 * count, 2)))
         if self.name not in ("sobol", "pmj02"):
             return torch.cat([self.get_2d(pixel, idx, dim + 2 * k) for k in range(count)], 1)
-        dims = [dim + 2 * k for k in range(count)]
-        base = _pixel_hash(pixel)[:, None]
-        idx = idx[:, None].expand(-1, count)
-        shuffled = owen_scramble(idx, _seeds(base, dims, self.seed, 3)) if self.name == "sobol" else idx
-        x, y = sobol_2d(shuffled)
-        x = to_unit_float(owen_scramble(x, _seeds(base, dims, self.seed, 4)))
-        y = to_unit_float(owen_scramble(y, _seeds(base, dims, self.seed, 5)))
-        return torch.stack([x, y], 2).reshape(pixel.shape[0], 2 * count)
+        return self._scrambled_sobol(pixel, idx, [dim + 2 * k for k in range(count)])
 
     def get_1d(self, pixel: torch.Tensor, index: torch.Tensor | int, dim: int) -> torch.Tensor:
         """Dimension ``dim`` of sample ``index``: the first of the pair starting at ``dim``."""
         return self.get_2d(pixel, index, dim)[:, 0]
 
-    def _zsobol(self, pixel: torch.Tensor, idx: torch.Tensor, dim: int) -> torch.Tensor:
+    def _zsobol(self, pixel: torch.Tensor, idx: torch.Tensor, dims: list[int]) -> torch.Tensor:
+        """ZSobol pairs starting at each of ``dims``: (N, 2 len(dims)); int32 bits, the dimensions side by side."""
         log2_spp = max(self.spp - 1, 0).bit_length()
         res = max(self.width, self.height)
         log2_res = max(res - 1, 0).bit_length()
         digits = log2_res + (log2_spp + 1) // 2
-        morton = (_morton2(pixel % self.width, pixel // self.width) << log2_spp) | idx
+        morton = ((_morton2(pixel % self.width, pixel // self.width) << log2_spp) | idx)[:, None]
         odd = log2_spp & 1
-        dim_salt = (0x55555555 * (dim + 1)) & _MASK
-        index = torch.zeros_like(morton)
+        salt = torch.tensor(
+            [signed32((0x55555555 * (d + 1)) ^ self.seed) for d in dims], dtype=torch.int64, device=pixel.device
+        )
+        table = _PERMUTATIONS4.to(pixel.device).reshape(-1)
+        index = torch.zeros(morton.shape[0], len(dims), dtype=torch.int64, device=pixel.device)
         for i in range(digits - 1, odd - 1, -1):
             shift = 2 * i - odd
             digit = (morton >> shift) & 3
-            higher = morton >> (shift + 2)
-            p = (pcg_hash((higher ^ dim_salt ^ self.seed) & _MASK) >> 24) % 24
-            index = index | (_PERMUTATIONS4.to(pixel.device)[p, digit] << shift)
+            higher = to_i32(morton >> (shift + 2))
+            p = ((pcg_hash_i32(higher ^ to_i32(salt)) >> 24) & 0xFF) % 24
+            index = index | (table[(p * 4 + digit).to(torch.int64)] << shift)
         if odd:
-            bit = (morton & 1) ^ (pcg_hash(((morton >> 1) ^ dim_salt ^ self.seed) & _MASK) & 1)
-            index = index | bit
-        x, y = sobol_2d(index & _MASK)
-        base = pcg_hash(torch.tensor((dim * 0x9E3779B9 + self.seed) & _MASK, dtype=torch.int64))
-        x = owen_scramble(x, base)
-        y = owen_scramble(y, pcg_hash(base ^ 0x5BD1E995))
-        return torch.stack([to_unit_float(x), to_unit_float(y)], 1)
+            flip = pcg_hash_i32(to_i32(morton >> 1) ^ to_i32(salt)) & 1
+            index = index | ((morton & 1) ^ flip.to(torch.int64))
+        x, y = sobol_2d_i32(to_i32(index))
+        base = [pcg_hash_int((d * 0x9E3779B9 + self.seed) & _MASK) for d in dims]
+        bx = torch.tensor([signed32(b) for b in base], dtype=torch.int32, device=pixel.device)
+        by = torch.tensor(
+            [signed32(pcg_hash_int(b ^ 0x5BD1E995)) for b in base], dtype=torch.int32, device=pixel.device
+        )
+        x, y = to_unit_float(owen_scramble_i32(x, bx)), to_unit_float(owen_scramble_i32(y, by))
+        return torch.stack([x, y], 2).reshape(pixel.shape[0], 2 * len(dims))
 
     def _stratified(self, pixel: torch.Tensor, idx: torch.Tensor, dim: int) -> torch.Tensor:
         nx = math.isqrt(self.spp)
@@ -200,6 +231,21 @@ def _morton2(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
         return (v | (v << 1)) & 0x55555555
 
     return spread(x) | (spread(y) << 1)
+
+
+def resolve_sampler(name: str | None, scene: object = None) -> str:
+    """The torchrt sampler of a render: ``name``, else the scene's (``render_options``), else :data:`DEFAULT_SAMPLER`.
+
+    Mitsuba names map through :data:`MITSUBA_SAMPLERS` (scene files warn when they load one whose
+    mapping is approximate).
+
+    Example:
+        >>> resolve_sampler(None), resolve_sampler("multijitter"), resolve_sampler("zsobol")
+        ('sobol', 'pmj02', 'zsobol')
+    """
+    if name is None:
+        name = (getattr(scene, "render_options", None) or {}).get("sampler") or DEFAULT_SAMPLER
+    return MITSUBA_SAMPLERS[name][0] if name in MITSUBA_SAMPLERS else name
 
 
 def make_sampler(name: str, spp: int = 1, seed: int = 0, width: int = 0, height: int = 0) -> Sampler:

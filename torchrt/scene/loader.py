@@ -18,6 +18,7 @@ from typing import Any
 import torch
 
 from torchrt.camera.perspective import PerspectiveCamera
+from torchrt.sampling.samplers import MITSUBA_SAMPLERS
 from torchrt.scene.scene import Scene, SceneError
 from torchrt.scene.specs import EmitterSpec, MaterialSpec, SpecError, parse_emitter, parse_material
 from torchrt.scene.transforms import TransformError, interpolate_transform, parse_transform
@@ -156,15 +157,26 @@ def _render_options(d: Any, src: str) -> dict[str, Any]:
         "integrator": d.get("integrator", "path"),
         "spp": _int(d.get("spp", 16), src, "render.spp", 1),
         "max_depth": d.get("max_depth", 8),
-        "sampler": d.get("sampler", "independent"),
+        "sampler": d.get("sampler"),
         "seed": _int(d.get("seed", 0), src, "render.seed", 0),
     }
     if out["integrator"] not in INTEGRATOR_NAMES:
         raise _fail(
             src, "render.integrator", f"unknown integrator {out['integrator']!r}; known: {', '.join(INTEGRATOR_NAMES)}"
         )
-    if out["sampler"] not in SAMPLER_NAMES:
+    if out["sampler"] is None:
+        del out["sampler"]  # torchrt.render's default
+    elif out["sampler"] not in SAMPLER_NAMES:
         raise _fail(src, "render.sampler", f"unknown sampler {out['sampler']!r}; known: {', '.join(SAMPLER_NAMES)}")
+    elif out["sampler"] in MITSUBA_SAMPLERS:
+        mapped, why = MITSUBA_SAMPLERS[out["sampler"]]
+        if why is not None:
+            warnings.warn(
+                f"{src}: render.sampler: Mitsuba's {out['sampler']!r} sampler is rendered with torchrt's "
+                f"{mapped!r} ({why})",
+                stacklevel=3,
+            )
+        out["sampler"] = mapped
     md = out["max_depth"]
     if isinstance(md, bool) or not isinstance(md, int) or (md < 1 and md != -1):
         raise _fail(src, "render.max_depth", f"expected an integer >= 1 or -1 (unbounded), got {md!r}")

@@ -213,46 +213,64 @@ class LightSet:
         if self.count == 0 or num == 0:
             return LightSetSample(wi, rad, pdf, delta, point, normal, finite, valid)
         light, pmf = self._select(p, n, u_select)
-        kind = torch.where(light >= 0, self.kind[light.clamp(min=0)], -1)
-        local = self.local[light.clamp(min=0)]
+        safe = light.clamp(min=0)
+        kind = torch.where(light >= 0, self.kind.index_select(0, safe), -1)
+        local = self.local.index_select(0, safe)
+        counts = torch.bincount(kind + 1, minlength=5).tolist()  # one host sync for the four kinds
         for k in range(4):
-            idx = (kind == k).nonzero().flatten()
-            if idx.numel() == 0:
+            if counts[k + 1] == 0:
                 continue
-            pi, ui, li = p[idx], u[idx], local[idx]
-            if k == _TRI:
-                t = self.tri[li]
-                s = triangle_area_sample(pi, t[:, 0], t[:, 1], t[:, 2], ui)
-                front = (s.normal * -s.wi).sum(1) > 0  # one-sided: the back emits nothing
-                r, ok, pt, nl, pd = self.tri_radiance[li], s.valid & front, s.point, s.normal, s.pdf
-            elif k == _SPH:
-                c, rr = self.sph_center[li], self.sph_radius[li]
-                fn = sphere_cone_sample if self.sphere_sampling == "cone" else sphere_area_sample
-                s = fn(pi, c, rr, ui)
-                front = (s.normal * -s.wi).sum(1) > 0
-                r, ok, pt, nl, pd = self.sph_radiance[li], s.valid & front, s.point, s.normal, s.pdf
-            elif k == _POINT:
-                d = self.pt_position[li] - pi
-                dist2 = (d * d).sum(1)
-                ok = dist2 > 0
-                r = self.pt_intensity[li] / dist2.clamp(min=1e-30)[:, None]
-                pt, nl, pd = self.pt_position[li], torch.zeros_like(pi), torch.ones_like(dist2)
-                s_wi = d / dist2.clamp(min=1e-30).sqrt()[:, None]
-                delta[idx] = True
-            else:
-                r, pd, s_wi = self._sample_env(li, ui)
-                ok = pd > 0
-                pt, nl = torch.zeros_like(pi), torch.zeros_like(pi)
-                finite[idx] = False
-            if k in (_TRI, _SPH):
-                s_wi = s.wi
+            every = counts[k + 1] == num  # one kind for the whole batch: sampled in place
+            idx = None if every else (kind == k).nonzero().flatten()
+            pi, ui, li = (p, u, local) if idx is None else (p[idx], u[idx], local[idx])
+            ok, r, pd, s_wi, pt, nl = self._sample_kind(k, pi, ui, li)
+            if idx is None:
+                wi, rad, point, normal = s_wi, r.to(dt), pt, nl
+                pdf, valid = torch.where(ok, pd, torch.zeros_like(pd)).to(dt), ok
+                delta = torch.full_like(valid, k == _POINT)
+                finite = torch.full_like(valid, k != _INF)
+                continue
             wi[idx], rad[idx], point[idx], normal[idx] = s_wi, r.to(dt), pt, nl
             pdf[idx], valid[idx] = torch.where(ok, pd, torch.zeros_like(pd)).to(dt), ok
+            if k == _POINT:
+                delta[idx] = True
+            elif k == _INF:
+                finite[idx] = False
         pdf = pdf * pmf
         valid = valid & (pdf > 0) & torch.isfinite(rad).all(1)
         rad = torch.where(valid[:, None], rad, torch.zeros_like(rad))
         return LightSetSample(wi, rad, torch.where(valid, pdf, torch.zeros_like(pdf)), delta & valid, point, normal,
                               finite, valid)  # fmt: skip
+
+    def _sample_kind(
+        self, k: int, p: torch.Tensor, u: torch.Tensor, local: torch.Tensor
+    ) -> tuple[torch.Tensor, ...]:
+        """Sample lights of one kind ``k`` (index ``local`` within it) from points ``p``.
+
+        Returns:
+            ``(valid, radiance, pdf, wi, point, normal)``; the pdf per unit solid angle at ``p``,
+            without the selection probability.
+        """
+        if k == _TRI:
+            t = self.tri.index_select(0, local)
+            s = triangle_area_sample(p, t[:, 0], t[:, 1], t[:, 2], u)
+            front = (s.normal * -s.wi).sum(1) > 0  # one-sided: the back emits nothing
+            return s.valid & front, self.tri_radiance.index_select(0, local), s.pdf, s.wi, s.point, s.normal
+        if k == _SPH:
+            c, rr = self.sph_center.index_select(0, local), self.sph_radius.index_select(0, local)
+            fn = sphere_cone_sample if self.sphere_sampling == "cone" else sphere_area_sample
+            s = fn(p, c, rr, u)
+            front = (s.normal * -s.wi).sum(1) > 0
+            return s.valid & front, self.sph_radiance.index_select(0, local), s.pdf, s.wi, s.point, s.normal
+        if k == _POINT:
+            pos = self.pt_position.index_select(0, local)
+            d = pos - p
+            dist2 = (d * d).sum(1)
+            r = self.pt_intensity.index_select(0, local) / dist2.clamp(min=1e-30)[:, None]
+            wi = d / dist2.clamp(min=1e-30).sqrt()[:, None]
+            return dist2 > 0, r, torch.ones_like(dist2), wi, pos, torch.zeros_like(p)
+        r, pd, wi = self._sample_env(local, u)
+        return pd > 0, r, pd, wi, torch.zeros_like(p), torch.zeros_like(p)
 
     def _sample_env(self, local: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         wi = torch.zeros(len(local), 3, dtype=u.dtype, device=u.device)

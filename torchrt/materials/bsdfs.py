@@ -1,4 +1,4 @@
-"""BSDFs in the local shading frame: Lambertian diffuse and the GGX rough conductor.
+"""BSDFs in the local shading frame: Lambertian diffuse and the rough conductor (GGX or Beckmann).
 
 Conventions (Mitsuba 3): directions point away from the surface, +z is the shading normal;
 ``eval`` returns the BSDF times the foreshortening ``|cos theta_i|``; ``pdf`` is per unit solid
@@ -16,7 +16,7 @@ import math
 
 import torch
 
-from torchrt.materials.microfacet import ggx_d, ggx_g_separable, ggx_sample_visible_normal, ggx_visible_normal_pdf
+from torchrt.materials.microfacet import microfacet_d, microfacet_g1, sample_visible_normal, visible_normal_pdf
 from torchrt.sampling.warps import square_to_cosine_hemisphere, square_to_cosine_hemisphere_pdf
 
 __all__ = [
@@ -79,39 +79,51 @@ def _fresnel(cos: torch.Tensor, eta: torch.Tensor | None, k: torch.Tensor | None
 
 
 def rough_conductor_eval(
-    alpha: float, wo: torch.Tensor, wi: torch.Tensor, eta: torch.Tensor | None = None, k: torch.Tensor | None = None
+    alpha: float,
+    wo: torch.Tensor,
+    wi: torch.Tensor,
+    eta: torch.Tensor | None = None,
+    k: torch.Tensor | None = None,
+    distribution: str = "ggx",
 ) -> torch.Tensor:
     """``F(wo.m) D(m) G(wo, wi) / (4 cos_o cos_i) * cos_i`` with the half vector ``m``. (N,3).
 
-    ``G`` is the separable Smith term ``G1(wo) G1(wi)``, as Mitsuba 3's ``roughconductor`` uses it
-    (its values agree with Mitsuba 3.9.1 to 1e-6 relative, tested); the height-correlated form
+    ``D`` is ``distribution``'s (``"ggx"`` or ``"beckmann"``, Mitsuba 3's default); ``G`` is
+    the separable Smith term ``G1(wo) G1(wi)``, as Mitsuba 3's ``roughconductor`` uses it (GGX
+    values agree with Mitsuba 3.9.1 to 1e-6 relative, tested); the height-correlated GGX form
     (pbrt-v4) is :func:`torchrt.materials.microfacet.ggx_g`.
     """
     ok = _same_side(wo, wi)
     m = torch.nn.functional.normalize(wo + wi, dim=1)
     cos_o = wo[:, 2].clamp(min=1e-30)
-    value = ggx_d(m, alpha) * ggx_g_separable(wo, wi, alpha) / (4.0 * cos_o)
+    g = microfacet_g1(wo, alpha, distribution) * microfacet_g1(wi, alpha, distribution)
+    value = microfacet_d(m, alpha, distribution) * g / (4.0 * cos_o)
     value = torch.where(ok, value, torch.zeros_like(value))
     return _fresnel((wo * m).sum(1), eta, k) * value[:, None]
 
 
-def rough_conductor_pdf(alpha: float, wo: torch.Tensor, wi: torch.Tensor) -> torch.Tensor:
+def rough_conductor_pdf(alpha: float, wo: torch.Tensor, wi: torch.Tensor, distribution: str = "ggx") -> torch.Tensor:
     """Density of ``wi`` under visible-normal sampling: ``D_wo(m) / (4 |wo . m|)`` per unit solid angle."""
     ok = _same_side(wo, wi)
     m = torch.nn.functional.normalize(wo + wi, dim=1)
     dot = (wo * m).sum(1).abs().clamp(min=1e-30)
-    pdf = ggx_visible_normal_pdf(wo, m, alpha) / (4.0 * dot)
+    pdf = visible_normal_pdf(wo, m, alpha, distribution) / (4.0 * dot)
     return torch.where(ok, pdf, torch.zeros_like(pdf))
 
 
 def rough_conductor_sample(
-    alpha: float, wo: torch.Tensor, u: torch.Tensor, eta: torch.Tensor | None = None, k: torch.Tensor | None = None
+    alpha: float,
+    wo: torch.Tensor,
+    u: torch.Tensor,
+    eta: torch.Tensor | None = None,
+    k: torch.Tensor | None = None,
+    distribution: str = "ggx",
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
     """Reflect ``wo`` about a visible normal; ``valid`` is False where the reflection goes below the surface."""
-    m = ggx_sample_visible_normal(wo, u, alpha)
+    m = sample_visible_normal(wo, u, alpha, distribution)
     wi = 2.0 * (wo * m).sum(1, keepdim=True) * m - wo
-    pdf = rough_conductor_pdf(alpha, wo, wi)
+    pdf = rough_conductor_pdf(alpha, wo, wi, distribution)
     valid = (pdf > 0) & _same_side(wo, wi)
-    f = rough_conductor_eval(alpha, wo, wi, eta, k)
+    f = rough_conductor_eval(alpha, wo, wi, eta, k, distribution)
     weight = torch.where(valid[:, None], f / pdf.clamp(min=1e-30)[:, None], torch.zeros_like(f))
     return wi, weight, torch.where(valid, pdf, torch.zeros_like(pdf)), valid

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import torch
 
-from torchrt.materials.microfacet import ggx_d, ggx_g1, ggx_sample_visible_normal, ggx_visible_normal_pdf
+from torchrt.materials.microfacet import microfacet_d, microfacet_g1, sample_visible_normal, visible_normal_pdf
 from torchrt.materials.record import BSDFSample
 
 __all__ = [
@@ -32,6 +32,7 @@ __all__ = [
     "rough_dielectric_eval",
     "rough_dielectric_pdf",
     "rough_dielectric_sample",
+    "smith_g1_oriented",
 ]
 
 
@@ -121,10 +122,15 @@ def dielectric_sample(eta: float, wo: torch.Tensor, u_lobe: torch.Tensor) -> BSD
     return BSDFSample(wi, _rgb(weight), torch.where(valid, pdf, torch.zeros_like(pdf)), valid, torch.ones_like(valid))
 
 
-def ggx_g1_oriented(v: torch.Tensor, m: torch.Tensor, alpha: float) -> torch.Tensor:
-    """Smith ``G1(v, m)`` with Mitsuba's orientation test (0 unless ``v.m`` and ``v.z`` agree in sign)."""
+def smith_g1_oriented(v: torch.Tensor, m: torch.Tensor, alpha: float, distribution: str = "ggx") -> torch.Tensor:
+    """Smith ``G1(v, m)`` of ``distribution`` with Mitsuba's orientation test (0 unless ``v.m`` and ``v.z`` agree)."""
     ok = (v * m).sum(1) * v[:, 2] > 0
-    return torch.where(ok, ggx_g1(v, alpha), torch.zeros_like(v[:, 2]))
+    return torch.where(ok, microfacet_g1(v, alpha, distribution), torch.zeros_like(v[:, 2]))
+
+
+def ggx_g1_oriented(v: torch.Tensor, m: torch.Tensor, alpha: float) -> torch.Tensor:
+    """:func:`smith_g1_oriented` for GGX."""
+    return smith_g1_oriented(v, m, alpha, "ggx")
 
 
 def _half_vector(eta: float, wo: torch.Tensor, wi: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -137,14 +143,18 @@ def _half_vector(eta: float, wo: torch.Tensor, wi: torch.Tensor) -> tuple[torch.
     return m, reflect_, eta_rel
 
 
-def rough_dielectric_eval(alpha: float, eta: float, wo: torch.Tensor, wi: torch.Tensor) -> torch.Tensor:
-    """GGX rough dielectric BSDF times ``|cos theta_i|`` (N,3), reflection and transmission, both sides.
+def rough_dielectric_eval(
+    alpha: float, eta: float, wo: torch.Tensor, wi: torch.Tensor, distribution: str = "ggx"
+) -> torch.Tensor:
+    """Rough dielectric BSDF times ``|cos theta_i|`` (N,3), reflection and transmission, both sides.
+
+    ``distribution``: ``"ggx"`` or ``"beckmann"`` (Mitsuba 3's default).
 
     Reflection ``F D G / (4 |cos_o|)``; transmission: Walter et al. 2007, eq. 21, times the
     radiance scaling ``(eta_o / eta_i)^2``, which cancels its ``eta_i^2``, so that
     ``|(1-F) D G (wo.m)(wi.m) / (cos_o (wo.m + eta wi.m)^2)|`` with ``eta = eta_i / eta_o``
     (the index on ``wi``'s side over that on ``wo``'s). ``F = F(wo.m)``; ``G`` is Mitsuba's
-    separable ``G1(wo, m) G1(wi, m)`` with its orientation tests (:func:`ggx_g1_oriented`).
+    separable ``G1(wo, m) G1(wi, m)`` with its orientation tests (:func:`smith_g1_oriented`).
 
     References:
         Mitsuba 3 ``RoughDielectric::eval`` (``src/bsdfs/roughdielectric.cpp``), GGX, isotropic.
@@ -152,9 +162,9 @@ def rough_dielectric_eval(alpha: float, eta: float, wo: torch.Tensor, wi: torch.
     m, refl, eta_rel = _half_vector(eta, wo, wi)
     cos_o = wo[:, 2]
     dot_o, dot_i = (wo * m).sum(1), (wi * m).sum(1)
-    d = ggx_d(m, alpha)
+    d = microfacet_d(m, alpha, distribution)
     f = fresnel_dielectric(dot_o, eta)[0]
-    g = ggx_g1_oriented(wo, m, alpha) * ggx_g1_oriented(wi, m, alpha)
+    g = smith_g1_oriented(wo, m, alpha, distribution) * smith_g1_oriented(wi, m, alpha, distribution)
     safe = torch.where(cos_o == 0, torch.ones_like(cos_o), cos_o)
     v_r = f * d * g / (4.0 * safe.abs())
     den = (dot_o + eta_rel * dot_i) ** 2
@@ -171,12 +181,13 @@ def _rough_pdf_terms(
     m: torch.Tensor,
     refl: torch.Tensor,
     eta_rel: torch.Tensor,
+    distribution: str = "ggx",
 ) -> torch.Tensor:
     """Visible-normal density of ``m`` times lobe probability times ``|dm/dwi|``, with Mitsuba's side filters."""
     dot_o, dot_i = (wo * m).sum(1), (wi * m).sum(1)
     ok = (wo[:, 2] != 0) & (dot_o * wo[:, 2] > 0) & (dot_i * wi[:, 2] > 0)
     sign = torch.where(wo[:, 2] < 0, -1.0, 1.0).to(wo.dtype)
-    pdf_m = ggx_visible_normal_pdf(wo * sign[:, None], m, alpha)
+    pdf_m = visible_normal_pdf(wo * sign[:, None], m, alpha, distribution)
     f = fresnel_dielectric(dot_o, eta)[0]
     prob = torch.where(refl, f, 1.0 - f)
     jac_r = 1.0 / (4.0 * dot_i).abs().clamp(min=1e-30)
@@ -185,7 +196,9 @@ def _rough_pdf_terms(
     return torch.where(ok, pdf, torch.zeros_like(pdf))
 
 
-def rough_dielectric_pdf(alpha: float, eta: float, wo: torch.Tensor, wi: torch.Tensor) -> torch.Tensor:
+def rough_dielectric_pdf(
+    alpha: float, eta: float, wo: torch.Tensor, wi: torch.Tensor, distribution: str = "ggx"
+) -> torch.Tensor:
     """Density of ``wi`` (N,) per unit solid angle under :func:`rough_dielectric_sample`.
 
     ``D_wo(m) * (F or 1-F) * |dm/dwi|`` with the visible-normal density of the generalised half
@@ -195,18 +208,18 @@ def rough_dielectric_pdf(alpha: float, eta: float, wo: torch.Tensor, wi: torch.T
         Mitsuba 3 ``RoughDielectric::pdf`` (``src/bsdfs/roughdielectric.cpp``, ``sample_visible=true``).
     """
     m, refl, eta_rel = _half_vector(eta, wo, wi)
-    return _rough_pdf_terms(alpha, eta, wo, wi, m, refl, eta_rel)
+    return _rough_pdf_terms(alpha, eta, wo, wi, m, refl, eta_rel, distribution)
 
 
 def rough_dielectric_sample(
-    alpha: float, eta: float, wo: torch.Tensor, u_lobe: torch.Tensor, u2: torch.Tensor
+    alpha: float, eta: float, wo: torch.Tensor, u_lobe: torch.Tensor, u2: torch.Tensor, distribution: str = "ggx"
 ) -> BSDFSample:
     """Sample a visible normal ``m`` (Heitz 2018) of ``±wo``, then reflect (probability ``F(wo.m)``) or refract.
 
     ``weight = G1(wi, m)`` for reflection and ``G1(wi, m) eta_ti^2`` for refraction (radiance
     transport), which equals ``rough_dielectric_eval / rough_dielectric_pdf``; ``pdf`` per unit
     solid angle of ``wi``; ``delta`` is False. ``u_lobe`` (N,) picks the lobe, ``u2`` (N,2) the normal.
-    The normal is drawn by :func:`~torchrt.materials.microfacet.ggx_sample_visible_normal`, whose
+    The normal is drawn by :func:`~torchrt.materials.microfacet.sample_visible_normal`, whose
     warp of ``u2`` differs from Mitsuba's (same distribution, different sample-to-direction map).
 
     References:
@@ -214,12 +227,12 @@ def rough_dielectric_sample(
     """
     cos_o = wo[:, 2]
     sign = torch.where(cos_o < 0, -1.0, 1.0).to(wo.dtype)
-    m = ggx_sample_visible_normal(wo * sign[:, None], u2, alpha)
+    m = sample_visible_normal(wo * sign[:, None], u2, alpha, distribution)
     f, cos_t, eta_it, eta_ti = fresnel_dielectric((wo * m).sum(1), eta)  # eta_it: ior of wi's side / wo's
     sel_r = u_lobe.reshape(-1) <= f
     wi = torch.where(sel_r[:, None], reflect(wo, m), refract(wo, cos_t, eta_ti, m))
-    weight = ggx_g1_oriented(wi, m, alpha) * torch.where(sel_r, torch.ones_like(f), eta_ti * eta_ti)
-    pdf = _rough_pdf_terms(alpha, eta, wo, wi, m, sel_r, eta_it)
+    weight = smith_g1_oriented(wi, m, alpha, distribution) * torch.where(sel_r, torch.ones_like(f), eta_ti * eta_ti)
+    pdf = _rough_pdf_terms(alpha, eta, wo, wi, m, sel_r, eta_it, distribution)
     valid = (cos_o != 0) & (weight > 0) & (pdf > 0)
     zero = torch.zeros_like(pdf)
     return BSDFSample(

@@ -21,8 +21,8 @@ import math
 import numpy as np
 import torch
 
-from torchrt.materials.dielectric import fresnel_dielectric, ggx_g1_oriented, reflect
-from torchrt.materials.microfacet import ggx_d, ggx_sample_visible_normal
+from torchrt.materials.dielectric import fresnel_dielectric, reflect, smith_g1_oriented
+from torchrt.materials.microfacet import microfacet_d, microfacet_g1, sample_visible_normal
 from torchrt.materials.record import BSDFSample
 from torchrt.sampling.warps import (
     square_to_cosine_hemisphere,
@@ -167,7 +167,9 @@ def _g1_components(vx, vy, vz, dot_vm, alpha: float) -> torch.Tensor:
     return torch.where(dot_vm * vz > 0, g, torch.zeros_like(g))
 
 
-def _interface_integral(alpha: float, eta: float, mu: torch.Tensor, transmit: bool) -> torch.Tensor:
+def _interface_integral(
+    alpha: float, eta: float, mu: torch.Tensor, transmit: bool, distribution: str = "ggx"
+) -> torch.Tensor:
     """Directional transmittance (or reflectance) of a rough dielectric interface, by quadrature over visible normals.
 
     ``int D_wi(m) (1 - F(wi.m)) G1(wo, m) dm`` with ``wo`` refracted (or ``F G1`` with ``wo``
@@ -176,6 +178,8 @@ def _interface_integral(alpha: float, eta: float, mu: torch.Tensor, transmit: bo
     as Mitsuba 3's ``eval_transmittance`` / ``eval_reflectance`` (``include/mitsuba/render/microfacet.h``).
     """
     u, w = _gauss_legendre_square(32 if eta > 1 else 128, mu.dtype)
+    if distribution != "ggx":
+        return _interface_integral_vectors(alpha, eta, mu, transmit, distribution, u, w)
     disk = square_to_uniform_disk_concentric(u)
     wz = mu[:, None]
     wx = torch.sqrt(1.0 - wz * wz)
@@ -193,8 +197,28 @@ def _interface_integral(alpha: float, eta: float, mu: torch.Tensor, transmit: bo
     return (val * w[None, :]).sum(1)
 
 
+def _interface_integral_vectors(
+    alpha: float, eta: float, mu: torch.Tensor, transmit: bool, distribution: str, u: torch.Tensor, w: torch.Tensor
+) -> torch.Tensor:
+    """:func:`_interface_integral` for any distribution, with its visible-normal warp of the quadrature nodes."""
+    k, q = mu.shape[0], u.shape[0]
+    wz = mu[:, None].expand(k, q).reshape(-1)
+    wi = torch.stack([torch.sqrt(1.0 - wz * wz), torch.zeros_like(wz), wz], 1)
+    m = sample_visible_normal(wi, u.repeat(k, 1), alpha, distribution)
+    c = (wi * m).sum(1)
+    f, cos_t, _, eta_ti = fresnel_dielectric(c, eta)
+    if transmit:
+        o = m * (c * eta_ti + cos_t)[:, None] - wi * eta_ti[:, None]
+        val = torch.where(o[:, 2] * wz < 0, smith_g1_oriented(o, m, alpha, distribution) * (1.0 - f), 0.0)
+    else:
+        o = 2.0 * c[:, None] * m - wi
+        g = microfacet_g1(o, alpha, distribution) * (c * o[:, 2] > 0)
+        val = torch.where(o[:, 2] > 0, g * f, 0.0)
+    return (val.reshape(k, q) * w[None, :]).sum(1)
+
+
 @functools.lru_cache(maxsize=32)
-def rough_plastic_tables(alpha: float, eta: float) -> tuple[torch.Tensor, float]:
+def rough_plastic_tables(alpha: float, eta: float, distribution: str = "ggx") -> tuple[torch.Tensor, float]:
     """Mitsuba's precomputation for rough plastic, cached per ``(alpha, eta)``.
 
     Returns:
@@ -206,8 +230,8 @@ def rough_plastic_tables(alpha: float, eta: float) -> tuple[torch.Tensor, float]
         Mitsuba 3 ``RoughPlastic::parameters_changed`` (``src/bsdfs/roughplastic.cpp``).
     """
     mu = torch.linspace(0.0, 1.0, TRANSMITTANCE_RES, dtype=torch.float64).clamp(min=1e-6)
-    t = _interface_integral(alpha, eta, mu, transmit=True)
-    r_int = 2.0 * float((_interface_integral(alpha, 1.0 / eta, mu, transmit=False) * mu).mean())
+    t = _interface_integral(alpha, eta, mu, True, distribution)
+    r_int = 2.0 * float((_interface_integral(alpha, 1.0 / eta, mu, False, distribution) * mu).mean())
     return t, r_int
 
 
@@ -227,15 +251,16 @@ def _rough_prob_specular(diffuse_reflectance: torch.Tensor, t_o: torch.Tensor) -
 
 
 def _rough_plastic_eval_pdf(
-    diffuse_reflectance: torch.Tensor, alpha: float, eta: float, wo: torch.Tensor, wi: torch.Tensor
+    diffuse_reflectance: torch.Tensor, alpha: float, eta: float, wo: torch.Tensor, wi: torch.Tensor,
+    distribution: str = "ggx",
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Shared terms of :func:`rough_plastic_eval` and :func:`rough_plastic_pdf`: ``(eval (N,3), pdf (N,))``."""
     ok = _active(wo, wi)
-    table, r_int = rough_plastic_tables(float(alpha), float(eta))
+    table, r_int = rough_plastic_tables(float(alpha), float(eta), distribution)
     h = torch.nn.functional.normalize(wo + wi, dim=1)
     cos_o = wo[:, 2].clamp(min=1e-30)
-    d_g1 = ggx_d(h, alpha) * ggx_g1_oriented(wo, h, alpha) / (4.0 * cos_o)
-    spec = fresnel_dielectric((wo * h).sum(1), eta)[0] * d_g1 * ggx_g1_oriented(wi, h, alpha)
+    d_g1 = microfacet_d(h, alpha, distribution) * smith_g1_oriented(wo, h, alpha, distribution) / (4.0 * cos_o)
+    spec = fresnel_dielectric((wo * h).sum(1), eta)[0] * d_g1 * smith_g1_oriented(wi, h, alpha, distribution)
     t_o, t_i = _lerp_table(table, wo[:, 2]), _lerp_table(table, wi[:, 2])
     diff = wi[:, 2] / math.pi * t_o * t_i / (eta * eta)
     p_s = _rough_prob_specular(diffuse_reflectance, t_o)
@@ -245,7 +270,8 @@ def _rough_plastic_eval_pdf(
 
 
 def rough_plastic_eval(
-    diffuse_reflectance: torch.Tensor, alpha: float, eta: float, wo: torch.Tensor, wi: torch.Tensor
+    diffuse_reflectance: torch.Tensor, alpha: float, eta: float, wo: torch.Tensor, wi: torch.Tensor,
+    distribution: str = "ggx",
 ) -> torch.Tensor:
     """Rough plastic times ``cos theta_i`` (N,3): GGX specular ``F D G / (4 cos_o)`` plus the diffuse term.
 
@@ -255,11 +281,12 @@ def rough_plastic_eval(
     References:
         Mitsuba 3 ``RoughPlastic::eval`` (``src/bsdfs/roughplastic.cpp``).
     """
-    return _rough_plastic_eval_pdf(diffuse_reflectance, alpha, eta, wo, wi)[0]
+    return _rough_plastic_eval_pdf(diffuse_reflectance, alpha, eta, wo, wi, distribution)[0]
 
 
 def rough_plastic_pdf(
-    diffuse_reflectance: torch.Tensor, alpha: float, eta: float, wo: torch.Tensor, wi: torch.Tensor
+    diffuse_reflectance: torch.Tensor, alpha: float, eta: float, wo: torch.Tensor, wi: torch.Tensor,
+    distribution: str = "ggx",
 ) -> torch.Tensor:
     """Density (N,) per unit solid angle of :func:`rough_plastic_sample`, a mixture of two lobes.
 
@@ -269,7 +296,7 @@ def rough_plastic_pdf(
     References:
         Mitsuba 3 ``RoughPlastic::pdf`` (``src/bsdfs/roughplastic.cpp``, ``sample_visible=true``).
     """
-    return _rough_plastic_eval_pdf(diffuse_reflectance, alpha, eta, wo, wi)[1]
+    return _rough_plastic_eval_pdf(diffuse_reflectance, alpha, eta, wo, wi, distribution)[1]
 
 
 def rough_plastic_sample(
@@ -279,6 +306,7 @@ def rough_plastic_sample(
     wo: torch.Tensor,
     u_lobe: torch.Tensor,
     u2: torch.Tensor,
+    distribution: str = "ggx",
 ) -> BSDFSample:
     """Sample rough plastic: a GGX visible-normal reflection with probability ``P(spec)``, else cosine-weighted.
 
@@ -289,12 +317,12 @@ def rough_plastic_sample(
     References:
         Mitsuba 3 ``RoughPlastic::sample`` (``src/bsdfs/roughplastic.cpp``).
     """
-    table, _ = rough_plastic_tables(float(alpha), float(eta))
+    table, _ = rough_plastic_tables(float(alpha), float(eta), distribution)
     p_s = _rough_prob_specular(diffuse_reflectance, _lerp_table(table, wo[:, 2]))
     spec = u_lobe.reshape(-1) < p_s
-    m = ggx_sample_visible_normal(wo, u2, alpha)
+    m = sample_visible_normal(wo, u2, alpha, distribution)
     wi = torch.where(spec[:, None], reflect(wo, m), square_to_cosine_hemisphere(u2).to(wo.dtype))
-    f, pdf = _rough_plastic_eval_pdf(diffuse_reflectance, alpha, eta, wo, wi)
+    f, pdf = _rough_plastic_eval_pdf(diffuse_reflectance, alpha, eta, wo, wi, distribution)
     valid = _active(wo, wi) & (pdf > 0)
     zero = torch.zeros_like(pdf)
     w = torch.where(valid[:, None], f / pdf.clamp(min=1e-30)[:, None], zero[:, None])

@@ -96,17 +96,18 @@ def _rough_conductor(spec: MaterialSpec) -> _Bsdf:
     from torchrt.materials.bsdfs import rough_conductor_eval, rough_conductor_pdf, rough_conductor_sample
 
     alpha = max(spec.params["alpha"], 1e-4)
+    dist = spec.params.get("distribution", "ggx")
 
     def eval_(wo: torch.Tensor, wi: torch.Tensor, c: Colours) -> torch.Tensor:
-        f = rough_conductor_eval(alpha, wo, wi, _opt(c, "eta", wo), _opt(c, "k", wo))
+        f = rough_conductor_eval(alpha, wo, wi, _opt(c, "eta", wo), _opt(c, "k", wo), dist)
         return c["specular_reflectance"].to(wo) * f
 
     def sample(wo: torch.Tensor, ul: torch.Tensor, u: torch.Tensor, c: Colours) -> BSDFSample:
-        s = rough_conductor_sample(alpha, wo, u, _opt(c, "eta", wo), _opt(c, "k", wo))
+        s = rough_conductor_sample(alpha, wo, u, _opt(c, "eta", wo), _opt(c, "k", wo), dist)
         s = _as_sample(s, wo.shape[0], wo.device)
         return s._replace(weight=s.weight * c["specular_reflectance"].to(wo))
 
-    return _Bsdf(eval_, lambda wo, wi, c: rough_conductor_pdf(alpha, wo, wi), sample, False)
+    return _Bsdf(eval_, lambda wo, wi, c: rough_conductor_pdf(alpha, wo, wi, dist), sample, False)
 
 
 def _from_module(spec: MaterialSpec) -> _Bsdf:
@@ -116,6 +117,7 @@ def _from_module(spec: MaterialSpec) -> _Bsdf:
     p = spec.params
     eta = p["int_ior"] / p["ext_ior"]
     alpha = max(p.get("alpha", 0.0), 1e-4)
+    dist = p.get("distribution", "ggx")
     if spec.type == "dielectric":
 
         def sample(wo: torch.Tensor, ul: torch.Tensor, u: torch.Tensor, c: Colours) -> BSDFSample:
@@ -124,10 +126,10 @@ def _from_module(spec: MaterialSpec) -> _Bsdf:
         return _Bsdf(_zeros3, _zeros1, sample, True)
     if spec.type == "roughdielectric":
         return _Bsdf(
-            lambda wo, wi, c: dielectric.rough_dielectric_eval(alpha, eta, wo, wi),
-            lambda wo, wi, c: dielectric.rough_dielectric_pdf(alpha, eta, wo, wi),
+            lambda wo, wi, c: dielectric.rough_dielectric_eval(alpha, eta, wo, wi, dist),
+            lambda wo, wi, c: dielectric.rough_dielectric_pdf(alpha, eta, wo, wi, dist),
             lambda wo, ul, u, c: _as_sample(
-                dielectric.rough_dielectric_sample(alpha, eta, wo, ul, u), len(wo), wo.device
+                dielectric.rough_dielectric_sample(alpha, eta, wo, ul, u, dist), len(wo), wo.device
             ),
             False,
         )
@@ -143,10 +145,10 @@ def _from_module(spec: MaterialSpec) -> _Bsdf:
             False,
         )
     return _Bsdf(
-        lambda wo, wi, c: plastic.rough_plastic_eval(r(c, wo), alpha, eta, wo, wi),
-        lambda wo, wi, c: plastic.rough_plastic_pdf(r(c, wo), alpha, eta, wo, wi),
+        lambda wo, wi, c: plastic.rough_plastic_eval(r(c, wo), alpha, eta, wo, wi, dist),
+        lambda wo, wi, c: plastic.rough_plastic_pdf(r(c, wo), alpha, eta, wo, wi, dist),
         lambda wo, ul, u, c: _as_sample(
-            plastic.rough_plastic_sample(r(c, wo), alpha, eta, wo, ul, u), len(wo), wo.device
+            plastic.rough_plastic_sample(r(c, wo), alpha, eta, wo, ul, u, dist), len(wo), wo.device
         ),
         False,
     )
@@ -181,12 +183,6 @@ def _make(spec: MaterialSpec) -> _Bsdf:
     if spec.type == "conductor":
         return _smooth_conductor(spec)
     if spec.type == "roughconductor":
-        if spec.params.get("distribution", "ggx") != "ggx":
-            import warnings
-
-            warnings.warn(
-                f"roughconductor: the {spec.params['distribution']!r} distribution is rendered as GGX", stacklevel=3
-            )
         return _rough_conductor(spec)
     if spec.type == "twosided":
         return _twosided(spec)

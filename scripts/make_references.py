@@ -109,6 +109,12 @@ SCENES = {
         6,
         "rotated envmap (sky.exr), diffuse ground, rough gold (GGX), glass, rough glass (GGX) spheres",
     ),
+    "mitsuba_defaults": ValidationScene(
+        ROOT / "scenes" / "validation" / "mitsuba_defaults.xml",
+        {},
+        6,
+        "Mitsuba's defaults: rough gold, rough glass and rough plastic (Beckmann), emitters without a BSDF",
+    ),
 }
 
 

@@ -28,6 +28,7 @@ SCENES = {
     "point_light": (ROOT / "scenes" / "validation" / "point_light.xml", {}),
     "sphere_lights": (ROOT / "scenes" / "validation" / "sphere_lights.xml", {}),
     "envmap_materials": (ROOT / "scenes" / "validation" / "envmap_materials.xml", {}),
+    "mitsuba_defaults": (ROOT / "scenes" / "validation" / "mitsuba_defaults.xml", {}),
 }
 
 
@@ -71,3 +72,16 @@ def test_the_test_detects_a_three_percent_bias() -> None:
     out = torchrt.render(torchrt.load_scene(path, **defaults), spp=64, max_depth=int(meta["max_depth"]))
     var = torch.maximum(out["variance"], ref["variance"] * (float(meta["spp"]) / 64))
     assert not pixel_ztest(out["color"] * 1.03, var * 1.03**2, ref["color"], ref["variance"]).passed(0.99)
+
+
+def test_emitters_without_a_bsdf_show_exactly_their_radiance() -> None:
+    """Mitsuba gives an emitting shape without a BSDF a black diffuse one: its pixels are its radiance, no noise."""
+    path, _ = SCENES["mitsuba_defaults"]
+    ref = read_exr(REFERENCES / "mitsuba_defaults.exr")
+    out = torchrt.render(torchrt.load_scene(path), spp=16, integrator="path", max_depth=6)
+    for radiance in ([20.0, 15.0, 10.0], [6.0, 9.0, 14.0]):
+        want = torch.tensor(radiance)[None, :, None, None]
+        on_light = ((ref["color"] - want).abs().amax(1) < 1e-4) & (ref["variance"].amax(1) == 0)
+        assert int(on_light.sum()) >= 4
+        got = out["color"].permute(0, 2, 3, 1)[on_light]
+        torch.testing.assert_close(got, want.reshape(1, 3).expand_as(got), rtol=0, atol=1e-5)

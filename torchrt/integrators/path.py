@@ -313,7 +313,7 @@ class PathIntegrator:
             ("path", light_sampler, sphere_sampling),
             lambda: (
                 LightSet(scene, light_sampler=light_sampler, sphere_sampling=sphere_sampling),
-                MaterialTable(scene.materials, device=scene.device),
+                MaterialTable(scene.materials, device=scene.device, emitters=scene.shape_emitters),
             ),
         )
         regularize = float(options.get("regularize", 0.0))  # type: ignore[arg-type]

@@ -26,6 +26,9 @@ from torchrt.scene.specs import MaterialSpec, parse_material
 __all__ = ["BSDFSample", "MaterialTable"]
 
 DEFAULT_SPEC = parse_material({"type": "diffuse", "reflectance": 0.5}, "default material")
+#: What an emitting shape without a material gets (Mitsuba 3's ``Shape``: a diffuse BSDF of
+#: reflectance 0), so that a light shows exactly its radiance and reflects nothing.
+EMITTER_DEFAULT_SPEC = parse_material({"type": "diffuse", "reflectance": 0.0}, "default emitter material")
 
 
 #: Per-lane colour parameters of a material kind: name -> (N,C) tensor (or (C,) for one material).
@@ -237,15 +240,20 @@ class MaterialTable:
     one diffuse material does.
 
     Args:
-        specs: one material spec (or ``None``: default grey diffuse) per shape, in shape order.
+        specs: one material spec (or ``None``) per shape, in shape order. ``None`` is the default
+            grey diffuse (reflectance 0.5), or black diffuse for a shape that emits (``emitters``).
         device: where the id tensors live.
+        emitters: per shape, its area emitter or ``None`` (what decides the default material).
     """
 
-    def __init__(self, specs: list[MaterialSpec | None], device: torch.device | str = "cpu") -> None:
+    def __init__(
+        self, specs: list[MaterialSpec | None], device: torch.device | str = "cpu", emitters: list[Any] | None = None
+    ) -> None:
         unique: list[MaterialSpec] = []
         ids: list[int] = []
-        for given in specs:
-            spec = given if given is not None else DEFAULT_SPEC
+        emits = list(emitters) if emitters is not None else [None] * len(specs)
+        for given, emitter in zip(specs, emits, strict=True):
+            spec = given if given is not None else (DEFAULT_SPEC if emitter is None else EMITTER_DEFAULT_SPEC)
             for j, other in enumerate(unique):
                 if other is spec:
                     ids.append(j)

@@ -51,6 +51,9 @@ SHORTCUTS = {
     "fov": "camera.fov",
 }
 DEFAULT_MATERIAL = {"type": "diffuse", "reflectance": 0.5}
+#: The material of an emitting shape that names none: black diffuse, as Mitsuba 3 gives it (a
+#: light shows exactly its radiance and reflects no other light).
+DEFAULT_EMITTER_MATERIAL = {"type": "diffuse", "reflectance": 0.0}
 
 
 def _fail(src: str, path: str, msg: str) -> SceneError:
@@ -322,7 +325,8 @@ def _add_shape(
         prev_from_current = before @ torch.linalg.inv(now)
         m = now @ m
     scene.prev_from_current.append(prev_from_current)
-    mat = _material(d.get("material", DEFAULT_MATERIAL), materials, src, f"{path}.material")
+    default = DEFAULT_EMITTER_MATERIAL if "emitter" in d else DEFAULT_MATERIAL
+    mat = _material(d.get("material", default), materials, src, f"{path}.material")
     emitter = None
     if "emitter" in d:
         try:

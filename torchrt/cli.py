@@ -58,7 +58,7 @@ def _load(scene_arg: str, resolution: tuple[int, int] | None, overrides: dict[st
             overrides = {**overrides, "resolution": resolution}
         if count:
             overrides = {**overrides, "count": int(count)}
-        return load_builtin(name, frame=frame, **overrides)
+        return load_builtin(name, frame=frame, device=device, **overrides)
     path = Path(scene_arg)
     suffix = path.suffix.lower()
     if suffix in MESH_SUFFIXES:
@@ -66,7 +66,7 @@ def _load(scene_arg: str, resolution: tuple[int, int] | None, overrides: dict[st
     if suffix in SCENE_SUFFIXES:
         if resolution is not None:
             overrides = {**overrides, "resolution": resolution}
-        return load_scene(path, frame=frame, **overrides)
+        return load_scene(path, frame=frame, device=device, **overrides)
     raise SceneError(
         f"{scene_arg}: not a scene torchrt can load; use 'demo', a built-in scene ({', '.join(builtin_names())}), "
         f"a scene file ({' '.join(SCENE_SUFFIXES)}) or a mesh file ({' '.join(MESH_SUFFIXES)})"

@@ -272,3 +272,18 @@ def test_mesh_formats_through_trimesh(tmp_path, ext):
     )
     assert scene.num_triangles == 12
     torch.testing.assert_close(scene.bounds()[1], torch.tensor([0.5, 1.0, 1.5]))
+
+
+def test_device_reaches_scene_files_and_builtins():
+    from torchrt.scene.builtin import load_builtin
+    from torchrt.scene.loader import load_scene
+
+    root = Path(__file__).resolve().parents[2]
+    for scene in (load_scene(root / "scenes" / "cornell_box.xml", device="cpu"),
+                  load_builtin("two_sphere_lights", device=torch.device("cpu"))):  # fmt: skip
+        assert scene.device == torch.device("cpu")
+    with pytest.raises(SceneError, match=r"cornell_box\.json: device 'nonsense' is not usable here"):
+        load_scene(root / "scenes" / "cornell_box.json", device="nonsense")
+    if not torch.cuda.is_available():
+        with pytest.raises(SceneError, match="device 'cuda' is not usable here"):
+            load_builtin("cornell_box", device="cuda")

@@ -23,7 +23,7 @@ from torchrt.scene.scene import Scene, SceneError
 from torchrt.scene.specs import EmitterSpec, MaterialSpec, SpecError, parse_emitter, parse_material
 from torchrt.scene.transforms import TransformError, interpolate_transform, parse_transform
 
-__all__ = ["INTEGRATOR_NAMES", "SAMPLER_NAMES", "SHAPE_TYPES", "load_scene"]
+__all__ = ["INTEGRATOR_NAMES", "SAMPLER_NAMES", "SHAPE_TYPES", "check_device", "load_scene"]
 
 MESH_TYPES = ("obj", "ply", "stl", "gltf", "glb", "off", "mesh")
 SHAPE_TYPES = (*MESH_TYPES, "sphere", "rectangle", "cube", "disk")
@@ -54,6 +54,21 @@ DEFAULT_MATERIAL = {"type": "diffuse", "reflectance": 0.5}
 #: The material of an emitting shape that names none: black diffuse, as Mitsuba 3 gives it (a
 #: light shows exactly its radiance and reflects no other light).
 DEFAULT_EMITTER_MATERIAL = {"type": "diffuse", "reflectance": 0.0}
+
+
+def check_device(device: torch.device | str, what: str = "scene") -> torch.device:
+    """``device`` as a torch device that this process can allocate on, or a SceneError naming it.
+
+    Example:
+        >>> check_device("cpu")
+        device(type='cpu')
+    """
+    try:
+        dev = torch.device(device)
+        torch.empty(1, device=dev)
+    except (RuntimeError, AssertionError, TypeError) as err:
+        raise SceneError(f"{what}: device {str(device)!r} is not usable here ({err})") from None
+    return dev
 
 
 def _fail(src: str, path: str, msg: str) -> SceneError:
@@ -362,11 +377,15 @@ def _add_shape(
         scene.add_mesh(v, f, normals, name=name, material=mat, emitter=emitter)
 
 
-def load_scene(source: str | Path | dict[str, Any], frame: int = 0, **overrides: Any) -> Scene:
+def load_scene(
+    source: str | Path | dict[str, Any], frame: int = 0, device: torch.device | str = "cpu", **overrides: Any
+) -> Scene:
     """Load a scene from a dict, a .json or .toml file (native format) or a Mitsuba 3 .xml file.
 
     Args:
         source: a path, or a dict in the native format (paths in it are relative to the current folder).
+        device: where the scene's tensors live (``"cpu"``, ``"cuda"``, ...): geometry, lights,
+            materials and renders; refused with a clear error when torch cannot use it.
         frame: the animation frame to build (camera and shapes at that frame; the previous frame's
             transforms are kept for motion vectors).
         **overrides: values replacing those of the description before validation: shortcuts
@@ -401,7 +420,7 @@ def load_scene(source: str | Path | dict[str, Any], frame: int = 0, **overrides:
     frames = anim.frames if anim is not None else 1
     if isinstance(frame, bool) or not isinstance(frame, int) or not 0 <= frame < frames:
         raise _fail(src, "frame", f"must be an integer in [0, {frames}), got {frame!r}")
-    scene = Scene()
+    scene = Scene(device=check_device(device, src))
     scene.source = src
     scene.frames, scene.frame = frames, frame
     scene.prev_from_current = []

@@ -126,8 +126,14 @@ def ao_setup(quick: bool) -> tuple[tuple[int, int], int, int]:
 
 
 def light_setup(quick: bool) -> tuple[tuple[int, int], int, int]:
-    """Reference settings of the light lessons: (resolution, reference spp, seeds averaged)."""
-    return ((24, 16), 256, 2) if quick else ((128, 96), 4096, 4)
+    """Reference settings of the light lessons: (resolution, reference spp, seeds averaged).
+
+    The full study's references take 1,024 Sobol samples: their own squared error is at most
+    4/1,024 (0.4%) of a 4-spp independent image's, the images the lessons compare (1.6% for
+    the 16-spp end of L5's convergence), so a reference with more samples would change no row
+    visibly and would cost 4x the time.
+    """
+    return ((24, 16), 256, 2) if quick else ((128, 96), 1024, 4)
 
 
 #: Light lessons measure the lighting: emitters seen directly (whose edge pixels are noisy from

@@ -115,6 +115,12 @@ SCENES = {
         6,
         "Mitsuba's defaults: rough gold, rough glass and rough plastic (Beckmann), emitters without a BSDF",
     ),
+    "spot_directional": ValidationScene(
+        ROOT / "scenes" / "validation" / "spot_directional.xml",
+        {},
+        4,
+        "a spot light (lookat, default cutoff and beam) and a directional light over diffuse shapes",
+    ),
 }
 
 

@@ -516,7 +516,7 @@ def test_unknown_shape_type(tmp_path):
     [
         ('<sensor type="orthographic"/>', "orthographic", ["supported: perspective, thinlens"]),
         ('<integrator type="aov"/>', "aov", ["supported: direct, path, volpath"]),
-        ('<emitter type="spot"/>', "spot", ["supported: constant, envmap, point"]),
+        ('<emitter type="projector"/>', "projector", ["supported: constant, directional, envmap, point, spot"]),
         ('<emitter type="area"><rgb name="radiance" value="1"/></emitter>', "area", ["supported: constant"]),
         ('<shape type="cube"><emitter type="point"/></shape>', "point", ["supported: area"]),
         ('<sensor type="perspective"><film type="specfilm"/></sensor>', "specfilm", ["supported: hdrfilm"]),

@@ -29,6 +29,7 @@ SCENES = {
     "sphere_lights": (ROOT / "scenes" / "validation" / "sphere_lights.xml", {}),
     "envmap_materials": (ROOT / "scenes" / "validation" / "envmap_materials.xml", {}),
     "mitsuba_defaults": (ROOT / "scenes" / "validation" / "mitsuba_defaults.xml", {}),
+    "spot_directional": (ROOT / "scenes" / "validation" / "spot_directional.xml", {}),
 }
 
 

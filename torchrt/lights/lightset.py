@@ -35,11 +35,12 @@ from torchrt.channels import luminance
 from torchrt.lights.sampling import sphere_area_sample, sphere_cone_sample, triangle_area_sample
 from torchrt.lights.selection import LIGHT_SAMPLERS, make_light_sampler
 
-__all__ = ["SPHERE_SAMPLING", "LightSet", "LightSetSample", "luminance"]
+__all__ = ["SPHERE_SAMPLING", "LightSet", "LightSetSample", "luminance", "spot_falloff"]
 
 SPHERE_SAMPLING = ("cone", "area")
 
-_TRI, _SPH, _POINT, _INF = 0, 1, 2, 3
+_TRI, _SPH, _POINT, _INF, _DIR = 0, 1, 2, 3, 4
+_KINDS = 5
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,18 @@ class LightSetSample:
     normal: torch.Tensor
     finite: torch.Tensor
     valid: torch.Tensor
+
+
+def spot_falloff(cos_theta: torch.Tensor, cutoff: torch.Tensor, beam: torch.Tensor) -> torch.Tensor:
+    """Mitsuba 3's spot profile: 1 within ``beam`` (radians) of the axis, 0 from ``cutoff`` on, linear in angle between.
+
+    ``cos_theta`` is the cosine between the spot's axis and the direction to the shading point.
+    Point lights pass ``cutoff = beam = pi`` (1 everywhere).
+    """
+    angle = torch.acos(cos_theta.clamp(-1.0, 1.0))
+    ramp = (cutoff - angle) / (cutoff - beam).clamp(min=1e-12)
+    inside = torch.where(cos_theta >= torch.cos(beam), torch.ones_like(ramp), ramp.clamp(0.0, 1.0))
+    return torch.where((cos_theta > torch.cos(cutoff)) | (cutoff >= math.pi), inside, torch.zeros_like(inside))
 
 
 def _stack(rows: list[torch.Tensor], kw: dict[str, Any]) -> torch.Tensor:
@@ -115,13 +128,22 @@ class LightSet:
         self.sph_center = prims.sphere_center[sph_prims]
         self.sph_radius = prims.sphere_radius[sph_prims]
         self.sph_radiance = radiance_of_shape[prim_shape[num_tri + sph_prims]]
-        points = [e for e in scene.emitters if e.type == "point"]
+        points = [e for e in scene.emitters if e.type in ("point", "spot")]
         self.pt_position = _stack([e.params["position"] for e in points], kw)
         self.pt_intensity = _stack([e.params["intensity"] for e in points], kw)
+        # Spot lights are points with a falloff (Mitsuba 3's ``spot``); a point light's cone is the sphere.
+        self.pt_axis = _stack([e.params.get("direction", torch.tensor([0.0, 0.0, 1.0])) for e in points], kw)
+        cutoff = [math.radians(e.params.get("cutoff_angle", 180.0)) for e in points]
+        beam = [math.radians(e.params.get("beam_width", 180.0)) for e in points]
+        self.pt_cutoff = torch.tensor(cutoff, **kw)
+        self.pt_beam = torch.tensor(beam, **kw)
         infinite = [e for e in scene.emitters if e.type in ("constant", "envmap")]
         self.environments = [_environment(e, self.device, dtype) for e in infinite]
-        counts = [len(tri_ids), len(sph_prims), len(points), len(self.environments)]
-        self.offsets = [0, counts[0], counts[0] + counts[1], counts[0] + counts[1] + counts[2]]
+        directional = [e for e in scene.emitters if e.type == "directional"]
+        self.dir_direction = _stack([e.params["direction"] for e in directional], kw)
+        self.dir_irradiance = _stack([e.params["irradiance"] for e in directional], kw)
+        counts = [len(tri_ids), len(sph_prims), len(points), len(self.environments), len(directional)]
+        self.offsets = [sum(counts[:k]) for k in range(len(counts))]
         self.count = sum(counts)
         self.kind = torch.cat([torch.full((c,), k, dtype=torch.int64) for k, c in enumerate(counts)]).to(self.device)
         self.local = torch.cat([torch.arange(c) for c in counts]).to(self.device)
@@ -148,10 +170,13 @@ class LightSet:
         """
         tri = math.pi * self._areas() * luminance(self.tri_radiance)
         sph = math.pi * 4 * math.pi * self.sph_radius**2 * luminance(self.sph_radiance)
-        pts = 4 * math.pi * luminance(self.pt_intensity)
+        # pbrt-v4's SpotLight::Phi: the full cone to the beam, half of the ramp beyond (4 pi for points).
+        cos_c, cos_b = torch.cos(self.pt_cutoff), torch.cos(self.pt_beam)
+        pts = 2 * math.pi * ((1 - cos_b) + (cos_b - cos_c) / 2) * luminance(self.pt_intensity)
+        dirs = math.pi * self.scene_radius**2 * luminance(self.dir_irradiance)
         env = [torch.as_tensor(float(e.power(self.scene_radius)), dtype=tri.dtype) for e in self.environments]
         env_t = torch.stack(env).to(self.device) if env else torch.zeros(0, dtype=tri.dtype, device=self.device)
-        return torch.cat([tri, sph, pts, env_t]).double().clamp(min=0)
+        return torch.cat([tri, sph, pts, env_t, dirs]).double().clamp(min=0)
 
     def bounds(self) -> Any:
         """Per-light spatial and directional bounds for the light BVH (Conty and Kulla 2018)."""
@@ -163,15 +188,17 @@ class LightSet:
             torch.linalg.cross(self.tri[:, 1] - self.tri[:, 0], self.tri[:, 2] - self.tri[:, 0]), dim=1
         )
         r = self.sph_radius[:, None]
-        k_s, k_p, k_e = len(self.sph_radius), len(self.pt_position), len(self.environments)
+        k_s, k_p = len(self.sph_radius), len(self.pt_position)
+        k_e = len(self.environments) + len(self.dir_direction)  # environments, then directional lights
         zeros3 = torch.zeros((k_e, 3), **kw)
         lo = torch.cat([self.tri.amin(1), self.sph_center - r, self.pt_position, zeros3])
         hi = torch.cat([self.tri.amax(1), self.sph_center + r, self.pt_position, zeros3])
         z = torch.tensor([[0.0, 0.0, 1.0]], **kw)
+        # Spot lights are bounded as points that emit everywhere: looser than their cone, never wrong.
         axis = torch.cat([n_tri, z.expand(k_s, 3), z.expand(k_p, 3), z.expand(k_e, 3)])
         cos_o = torch.cat([torch.ones(len(self.tri), **kw), -torch.ones(k_s + k_p + k_e, **kw)])
         cos_e = torch.cat([torch.zeros(len(self.tri) + k_s, **kw), torch.zeros(k_p + k_e, **kw)])
-        infinite = self.kind == _INF
+        infinite = (self.kind == _INF) | (self.kind == _DIR)
         return LightBounds(
             lo=lo, hi=hi, axis=axis, cos_theta_o=cos_o, cos_theta_e=cos_e, power=self.powers().to(f),
             two_sided=torch.zeros(self.count, dtype=torch.bool, device=self.device), infinite=infinite,
@@ -216,8 +243,8 @@ class LightSet:
         safe = light.clamp(min=0)
         kind = torch.where(light >= 0, self.kind.index_select(0, safe), -1)
         local = self.local.index_select(0, safe)
-        counts = torch.bincount(kind + 1, minlength=5).tolist()  # one host sync for the four kinds
-        for k in range(4):
+        counts = torch.bincount(kind + 1, minlength=_KINDS + 1).tolist()  # one host sync for every kind
+        for k in range(_KINDS):
             if counts[k + 1] == 0:
                 continue
             every = counts[k + 1] == num  # one kind for the whole batch: sampled in place
@@ -227,14 +254,14 @@ class LightSet:
             if idx is None:
                 wi, rad, point, normal = s_wi, r.to(dt), pt, nl
                 pdf, valid = torch.where(ok, pd, torch.zeros_like(pd)).to(dt), ok
-                delta = torch.full_like(valid, k == _POINT)
-                finite = torch.full_like(valid, k != _INF)
+                delta = torch.full_like(valid, k in (_POINT, _DIR))
+                finite = torch.full_like(valid, k not in (_INF, _DIR))
                 continue
             wi[idx], rad[idx], point[idx], normal[idx] = s_wi, r.to(dt), pt, nl
             pdf[idx], valid[idx] = torch.where(ok, pd, torch.zeros_like(pd)).to(dt), ok
-            if k == _POINT:
+            if k in (_POINT, _DIR):
                 delta[idx] = True
-            elif k == _INF:
+            if k in (_INF, _DIR):
                 finite[idx] = False
         pdf = pdf * pmf
         valid = valid & (pdf > 0) & torch.isfinite(rad).all(1)
@@ -266,9 +293,19 @@ class LightSet:
             pos = self.pt_position.index_select(0, local)
             d = pos - p
             dist2 = (d * d).sum(1)
-            r = self.pt_intensity.index_select(0, local) / dist2.clamp(min=1e-30)[:, None]
             wi = d / dist2.clamp(min=1e-30).sqrt()[:, None]
-            return dist2 > 0, r, torch.ones_like(dist2), wi, pos, torch.zeros_like(p)
+            falloff = spot_falloff(
+                -(wi * self.pt_axis.index_select(0, local)).sum(1),
+                self.pt_cutoff.index_select(0, local),
+                self.pt_beam.index_select(0, local),
+            )
+            r = self.pt_intensity.index_select(0, local) * (falloff / dist2.clamp(min=1e-30))[:, None]
+            return (dist2 > 0) & (falloff > 0), r, torch.ones_like(dist2), wi, pos, torch.zeros_like(p)
+        if k == _DIR:
+            wi = -self.dir_direction.index_select(0, local).expand_as(p)
+            r = self.dir_irradiance.index_select(0, local).expand_as(p)
+            return torch.ones_like(p[:, 0], dtype=torch.bool), r, torch.ones_like(p[:, 0]), wi, torch.zeros_like(p), \
+                torch.zeros_like(p)
         r, pd, wi = self._sample_env(local, u)
         return pd > 0, r, pd, wi, torch.zeros_like(p), torch.zeros_like(p)
 

@@ -204,12 +204,48 @@ def parse_material(d: Any, what: str) -> MaterialSpec:
 _EMITTER_KEYS = {
     "area": {"radiance"},
     "point": {"position", "intensity"},
+    "spot": {"position", "direction", "target", "intensity", "cutoff_angle", "beam_width"},
+    "directional": {"direction", "irradiance"},
     "constant": {"radiance"},
     "envmap": {"filename", "scale", "to_world"},
 }
 
 
-def parse_emitter(d: Any, what: str, allowed: tuple[str, ...] = ("point", "constant", "envmap")) -> EmitterSpec:
+def _vector3(x: Any, what: str) -> torch.Tensor:
+    if not isinstance(x, list | tuple) or len(x) != 3:
+        raise SpecError(f"{what}: expected [x, y, z], got {x!r}")
+    return torch.tensor([_number(v, what) for v in x], dtype=torch.float64)
+
+
+def _unit(v: torch.Tensor, what: str) -> torch.Tensor:
+    norm = float(v.norm())
+    if not norm > 0:
+        raise SpecError(f"{what}: a direction must not be zero")
+    return v / norm
+
+
+def _spot(d: dict[str, Any], what: str, out: dict[str, Any]) -> None:
+    """Mitsuba 3's ``spot``: ``cutoff_angle`` 20 degrees, ``beam_width`` 3/4 of it, pointing along ``direction``."""
+    if "position" not in d:
+        raise SpecError(f"{what}.position: a spot light needs a position")
+    out["position"] = _vector3(d["position"], f"{what}.position")
+    if "direction" in d and "target" in d:
+        raise SpecError(f"{what}: give direction or target, not both")
+    if "target" in d:
+        direction = _vector3(d["target"], f"{what}.target") - out["position"]
+    else:
+        direction = _vector3(d.get("direction", [0.0, 0.0, 1.0]), f"{what}.direction")
+    out["direction"] = _unit(direction, f"{what}.direction")
+    out["intensity"] = _color(d.get("intensity", 1.0), f"{what}.intensity")
+    out["cutoff_angle"] = _number(d.get("cutoff_angle", 20.0), f"{what}.cutoff_angle", 1e-3, 180.0)
+    out["beam_width"] = _number(
+        d.get("beam_width", out["cutoff_angle"] * 0.75), f"{what}.beam_width", 0.0, out["cutoff_angle"]
+    )
+
+
+def parse_emitter(
+    d: Any, what: str, allowed: tuple[str, ...] = ("point", "spot", "directional", "constant", "envmap")
+) -> EmitterSpec:
     """Validate an emitter dict; ``allowed`` restricts the types (``area`` only on shapes).
 
     The ``envmap`` file is checked for existence here; its pixels are read when lights are built.
@@ -223,6 +259,12 @@ def parse_emitter(d: Any, what: str, allowed: tuple[str, ...] = ("point", "const
     out: dict[str, Any] = {}
     if kind in ("area", "constant"):
         out["radiance"] = _color(d.get("radiance", 1.0), f"{what}.radiance")
+    elif kind == "spot":
+        _spot(d, what, out)
+    elif kind == "directional":
+        where = f"{what}.direction"
+        out["direction"] = _unit(_vector3(d.get("direction", [0.0, 0.0, 1.0]), where), where)
+        out["irradiance"] = _color(d.get("irradiance", 1.0), f"{what}.irradiance")
     elif kind == "point":
         if "position" not in d:
             raise SpecError(f"{what}.position: a point light needs a position")

@@ -34,7 +34,7 @@ what is supported there):
   ``<emitter type="area">``;
 - ``<bsdf type="diffuse|twosided|conductor|roughconductor|dielectric|roughdielectric|plastic|
   roughplastic">``;
-- ``<emitter type="point|constant|envmap">`` at the top level, ``area`` inside shapes;
+- ``<emitter type="point|spot|directional|constant|envmap">`` at the top level, ``area`` inside shapes;
 - values ``float``, ``integer``, ``boolean``, ``string``, ``rgb``, scalar ``spectrum``,
   ``point``, ``vector`` and ``transform`` (``lookat``, ``matrix``, ``translate``, ``rotate``,
   ``scale``).

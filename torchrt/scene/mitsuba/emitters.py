@@ -1,4 +1,4 @@
-"""``<emitter>`` elements: ``point``, ``constant`` and ``envmap`` at the scene level, ``area`` inside shapes.
+"""``<emitter>`` elements: ``point``, ``spot``, ``directional``, ``constant``, ``envmap``; ``area`` in shapes.
 
 A point emitter's ``to_world`` becomes its ``position``: the image of the origin under the transform,
 evaluated by ``torchrt/scene/transforms.py`` (Mitsuba places a point light at ``to_world``'s origin).
@@ -15,6 +15,28 @@ from torchrt.scene.mitsuba.values import collect, convert_props
 from torchrt.scene.transforms import TransformError, parse_transform, transform_point
 
 __all__ = ["emitter"]
+
+
+def _oriented(ctx: Context, node: Node, props: dict[str, Any], out: dict[str, Any]) -> None:
+    """A spot's position and axis, or a directional light's direction, from ``to_world``.
+
+    Mitsuba 3 places both in their local frame pointing along +z (a spot at the origin), so the
+    axis is the image of +z under ``to_world`` and the position that of the origin; a
+    directional light's explicit ``direction`` wins over its ``to_world``.
+    """
+    m = None
+    if "to_world" in out:
+        try:
+            m = parse_transform(out.pop("to_world"))
+        except TransformError as exc:
+            raise ctx.error(props["to_world"].node, str(exc)) from None
+    origin = transform_point(m, [0.0, 0.0, 0.0]) if m is not None else [0.0, 0.0, 0.0]
+    tip = transform_point(m, [0.0, 0.0, 1.0]) if m is not None else [0.0, 0.0, 1.0]
+    axis = [b - a for a, b in zip(origin, tip, strict=True)]
+    if out["type"] == "spot":
+        out["position"], out["direction"] = list(origin), axis
+    elif "direction" not in out:
+        out["direction"] = axis
 
 
 def emitter(ctx: Context, node: Node, allowed: tuple[str, ...]) -> dict[str, Any]:
@@ -35,5 +57,7 @@ def emitter(ctx: Context, node: Node, allowed: tuple[str, ...]) -> dict[str, Any
             except TransformError as exc:
                 raise ctx.error(props["to_world"].node, str(exc)) from None
         out.setdefault("position", [0.0, 0.0, 0.0])
+    if kind in ("spot", "directional"):
+        _oriented(ctx, node, props, out)
     ctx.register(node, out)
     return out

@@ -46,7 +46,7 @@ BSDFS = (
     "roughplastic",
     "twosided",
 )
-TOP_EMITTERS = ("constant", "envmap", "point")
+TOP_EMITTERS = ("constant", "directional", "envmap", "point", "spot")
 FOV_AXES = ("diagonal", "larger", "smaller", "x", "y")
 
 # --------------------------------------------------------------------------------------------
@@ -128,6 +128,8 @@ SHAPE_IGNORED = ("flip_tex_coords",)
 EMITTER_PROPS: dict[str, Spec] = {
     "area": {"radiance": "color"},
     "point": {"position": "point", "intensity": "color", "to_world": "transform"},
+    "spot": {"intensity": "color", "cutoff_angle": "float", "beam_width": "float", "to_world": "transform"},
+    "directional": {"irradiance": "color", "direction": "point", "to_world": "transform"},
     "constant": {"radiance": "color"},
     "envmap": {"filename": "filename", "scale": "float", "to_world": "transform"},
 }

@@ -121,6 +121,12 @@ SCENES = {
         4,
         "a spot light (lookat, default cutoff and beam) and a directional light over diffuse shapes",
     ),
+    "orthographic": ValidationScene(
+        ROOT / "scenes" / "validation" / "orthographic.xml",
+        {},
+        4,
+        "an orthographic sensor (scaled to_world) over diffuse shapes under a rectangular area light",
+    ),
 }
 
 

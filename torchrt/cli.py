@@ -243,7 +243,10 @@ def _info(args: argparse.Namespace) -> int:
         print(f"render: {scene.render_options}")
     cam = scene.camera
     if cam is not None:
-        print(f"camera: {cam.width}x{cam.height}, fov {cam.fov} ({cam.fov_axis})")
+        if hasattr(cam, "fov"):
+            print(f"camera: {cam.width}x{cam.height}, fov {cam.fov} ({cam.fov_axis})")
+        else:
+            print(f"camera: {cam.width}x{cam.height}, {type(cam).__name__}")
     print(f"BVH: {bvh.num_nodes} nodes, depth {bvh.depth}, largest leaf {bvh.leaf_size}, SAH cost {bvh.sah_cost():.1f}")
     print(f"rays: {scene.accel_description()}")
     print(f"build: {scene.build_seconds:.3f} s")

@@ -89,7 +89,7 @@ def test_mesh_file_relative_to_scene(tmp_path):
             r"bad\.json: lights: unknown key; allowed: animation, camera, emitters",
         ),
         ('{"camera": {"fov": 40}}', r"camera\.type: missing required key"),
-        ('{"camera": {"type": "orthographic"}}', r"camera\.type: unknown camera 'orthographic'; known: perspective"),
+        ('{"camera": {"type": "fisheye"}}', r"camera\.type: unknown camera 'fisheye'; known: perspective, thinlens"),
         ('{"shapes": [{"type": "torus"}]}', r"shapes\[0\]\.type: unknown shape 'torus'; known: obj, ply"),
         (
             '{"shapes": [{"type": "sphere", "material": {"type": "velvet"}}]}',

@@ -514,7 +514,7 @@ def test_unknown_shape_type(tmp_path):
 @pytest.mark.parametrize(
     ("body", "needle", "patterns"),
     [
-        ('<sensor type="orthographic"/>', "orthographic", ["supported: perspective, thinlens"]),
+        ('<sensor type="radiancemeter"/>', "radiancemeter", ["supported: orthographic, perspective, thinlens"]),
         ('<integrator type="aov"/>', "aov", ["supported: direct, path, volpath"]),
         ('<emitter type="projector"/>', "projector", ["supported: constant, directional, envmap, point, spot"]),
         ('<emitter type="area"><rgb name="radiance" value="1"/></emitter>', "area", ["supported: constant"]),

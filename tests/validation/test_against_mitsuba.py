@@ -30,6 +30,7 @@ SCENES = {
     "envmap_materials": (ROOT / "scenes" / "validation" / "envmap_materials.xml", {}),
     "mitsuba_defaults": (ROOT / "scenes" / "validation" / "mitsuba_defaults.xml", {}),
     "spot_directional": (ROOT / "scenes" / "validation" / "spot_directional.xml", {}),
+    "orthographic": (ROOT / "scenes" / "validation" / "orthographic.xml", {}),
 }
 
 

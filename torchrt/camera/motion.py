@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import torch
 
+from torchrt.camera.orthographic import OrthographicCamera
 from torchrt.camera.perspective import PerspectiveCamera
 
 __all__ = ["motion_vectors"]
@@ -39,7 +40,7 @@ def _project_direction(camera: PerspectiveCamera, directions: torch.Tensor, prev
 
 
 def motion_vectors(
-    camera: PerspectiveCamera,
+    camera: PerspectiveCamera | OrthographicCamera,
     position: torch.Tensor,
     mesh_id: torch.Tensor,
     prev_from_current: list[torch.Tensor] | None = None,
@@ -88,13 +89,17 @@ def motion_vectors(
     xy_prev, z_prev = camera.project(p_prev, previous=True)
     behind = hit & (z_prev <= 0)
     xy_prev = torch.where(behind[:, None], torch.full_like(xy_prev, -1.0), xy_prev)
-    # background: the direction through the pixel centre, projected by the previous rotation
     jj, ii = torch.meshgrid(torch.arange(w, dtype=torch.float64), torch.arange(h, dtype=torch.float64), indexing="xy")
     centre = torch.stack([jj.reshape(-1) + 0.5, ii.reshape(-1) + 0.5, torch.ones(h * w, dtype=torch.float64)], 1)
-    dc = centre @ camera.camera_from_raster()[:3, [0, 1, 3]].T  # camera-space point on z = 1
-    rot = camera.world_from_camera[:3, :3].to(dc)
-    d = dc @ rot.T
-    bg_prev = _project_direction(camera, d, previous=True)
+    dc = centre @ camera.camera_from_raster()[:3, [0, 1, 3]].T  # camera-space point through the pixel centre
+    if isinstance(camera, OrthographicCamera):
+        # background: the pixel's ray is parallel to the view axis; its sensor point, projected by the previous camera
+        m = camera.world_from_camera.to(dc)
+        bg_prev = camera.project(dc @ m[:3, :3].T + m[:3, 3], previous=True)[0]
+    else:
+        # background: the direction through the pixel centre, projected by the previous rotation
+        rot = camera.world_from_camera[:3, :3].to(dc)
+        bg_prev = _project_direction(camera, dc @ rot.T, previous=True)
     bg_now = centre[:, :2]
     motion = torch.where(hit[:, None], xy_prev - xy, bg_prev - bg_now)
     motion = torch.nan_to_num(motion, nan=0.0, posinf=0.0, neginf=0.0)

@@ -128,6 +128,7 @@ class RenderSettings:
         geometry = [len(scene.shape_names), scene.num_triangles, scene.num_spheres, str(scene.device), str(scene.dtype)]
         return describe(
             "render", getattr(scene, "source", None), geometry, [camera.width, camera.height],
-            camera.world_from_camera, spp_key, self.integrator, self.sampler, self.seed, self.frame,
+            camera.world_from_camera, type(camera).__name__, getattr(camera, "fov", None), spp_key, self.integrator,
+            self.sampler, self.seed, self.frame,
             self.adaptive, self.clamp, self.clamp_mode, self.clamp_indirect_only, self.outliers, dict(self.options),
         )  # fmt: skip

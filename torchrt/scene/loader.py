@@ -17,6 +17,7 @@ from typing import Any
 
 import torch
 
+from torchrt.camera.orthographic import OrthographicCamera
 from torchrt.camera.perspective import PerspectiveCamera
 from torchrt.sampling.samplers import MITSUBA_SAMPLERS
 from torchrt.scene.scene import Scene, SceneError
@@ -27,6 +28,7 @@ __all__ = ["INTEGRATOR_NAMES", "SAMPLER_NAMES", "SHAPE_TYPES", "check_device", "
 
 MESH_TYPES = ("obj", "ply", "stl", "gltf", "glb", "off", "mesh")
 SHAPE_TYPES = (*MESH_TYPES, "sphere", "rectangle", "cube", "disk")
+CAMERA_TYPES = ("perspective", "thinlens", "orthographic")
 #: Names a scene may ask for; torchrt.render says which of them exist in this version.
 INTEGRATOR_NAMES = ("path", "direct", "ao", "gbuffer", "eyelight")
 SAMPLER_NAMES = (
@@ -150,15 +152,23 @@ def _transform(x: Any, src: str, path: str) -> torch.Tensor:
         raise SceneError(f"{src}: {exc}") from None
 
 
-def _camera(d: Any, src: str) -> PerspectiveCamera:
-    allowed = {"type", "fov", "fov_axis", "resolution", "to_world", "lens_radius", "focus_distance"}
+def _camera(d: Any, src: str) -> PerspectiveCamera | OrthographicCamera:
+    kind = d.get("type") if isinstance(d, dict) else None
+    allowed = {"type", "resolution", "to_world"} | (
+        {"near_clip"} if kind == "orthographic" else {"fov", "fov_axis", "lens_radius", "focus_distance"}
+    )
     d = _keys(d, allowed, src, "camera", ("type",))
-    if d["type"] not in ("perspective", "thinlens"):
-        raise _fail(src, "camera.type", f"unknown camera {d['type']!r}; known: perspective, thinlens")
+    if d["type"] not in CAMERA_TYPES:
+        raise _fail(src, "camera.type", f"unknown camera {d['type']!r}; known: {', '.join(CAMERA_TYPES)}")
     res = d.get("resolution", [512, 512])
     if not isinstance(res, list) or len(res) != 2:
         raise _fail(src, "camera.resolution", f"expected [width, height], got {res!r}")
     width, height = (_int(v, src, f"camera.resolution[{i}]", 1) for i, v in enumerate(res))
+    if d["type"] == "orthographic":
+        m = _transform(d.get("to_world", [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]), src,
+                       "camera.to_world")  # fmt: skip
+        near = _num(d.get("near_clip", 0.01), src, "camera.near_clip", 0.0)
+        return OrthographicCamera(m, width, height, near_clip=near)
     fov = _num(d.get("fov", 40.0), src, "camera.fov", 1e-3, 179.0)
     axis = d.get("fov_axis", "x")
     if axis not in ("x", "y"):

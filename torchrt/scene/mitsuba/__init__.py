@@ -21,7 +21,8 @@ Supported (everything else is a ``MitsubaError`` that names the file, the line, 
 what is supported there):
 
 - ``<scene version="3.x.x">`` (also 2.x; a missing version warns), ``<default>``;
-- ``<sensor type="perspective|thinlens">`` with ``fov``, ``fov_axis`` (``x``, ``y``,
+- ``<sensor type="orthographic">`` (``to_world``, ``near_clip``; ``far_clip`` ignored) and
+  ``<sensor type="perspective|thinlens">`` with ``fov``, ``fov_axis`` (``x``, ``y``,
   ``diagonal``, ``smaller``, ``larger``: the last three are converted to ``x``/``y``),
   ``focal_length`` (35 mm equivalent, a diagonal field of view as in Mitsuba), ``to_world``,
   ``aperture_radius``, ``focus_distance``; nested

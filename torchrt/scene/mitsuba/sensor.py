@@ -1,4 +1,4 @@
-"""``<sensor type="perspective|thinlens">`` with its ``<film>``, ``<rfilter>`` and ``<sampler>``.
+"""``<sensor type="perspective|thinlens|orthographic">`` with its ``<film>``, ``<rfilter>`` and ``<sampler>``.
 
 The native camera takes a field of view along ``x`` or ``y``. Mitsuba's ``diagonal``, ``smaller`` and
 ``larger`` axes, and a ``focal_length`` (a 35 mm film equivalent, i.e. a diagonal field of view), are
@@ -25,6 +25,7 @@ from torchrt.scene.mitsuba.tables import (
     FILM_PROPS,
     FILMS,
     FOV_AXES,
+    ORTHOGRAPHIC_PROPS,
     SAMPLER_IGNORED,
     SAMPLER_PROPS,
     SAMPLERS,
@@ -41,8 +42,8 @@ def sensor(ctx: Context, node: Node) -> dict[str, Any]:
     ctx.check_attrs(node, ("type", "id", "name"))
     kind = ctx.plugin_type(node, SENSORS)
     props, objects = collect(ctx, node, ("film", "sampler"))
-    spec = THINLENS_PROPS if kind == "thinlens" else CAMERA_PROPS
-    values = convert_props(ctx, node, props, spec, CAMERA_IGNORED)
+    spec = {"thinlens": THINLENS_PROPS, "orthographic": ORTHOGRAPHIC_PROPS}.get(kind, CAMERA_PROPS)
+    values = convert_props(ctx, node, props, spec, tuple(n for n in CAMERA_IGNORED if n not in spec))
     width, height = DEFAULT_RESOLUTION
     films = [o for o in objects if o.tag == "film"]
     samplers = [o for o in objects if o.tag == "sampler"]
@@ -53,6 +54,13 @@ def sensor(ctx: Context, node: Node) -> dict[str, Any]:
         width, height = _film(ctx, films[0], width, height)
     if samplers:
         sampler(ctx, samplers[0])
+    if kind == "orthographic":
+        ortho: dict[str, Any] = {"type": "orthographic", "resolution": [width, height]}
+        if "to_world" in values:
+            ortho["to_world"] = values["to_world"]
+        if "near_clip" in values:
+            ortho["near_clip"] = values["near_clip"]
+        return ortho  # far_clip: rays are not cut off (Mitsuba's default 1e4 bounds no scene here)
     fov_axis = values.get("fov_axis", DEFAULT_FOV_AXIS)
     if fov_axis not in FOV_AXES:
         raise ctx.error(props["fov_axis"].node, f"unsupported fov_axis '{fov_axis}'; supported: {names(FOV_AXES)}")

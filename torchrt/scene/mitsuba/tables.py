@@ -30,7 +30,7 @@ PARAM = re.compile(r"\$(?:\{([A-Za-z_][A-Za-z0-9_]*)\}|([A-Za-z_][A-Za-z0-9_]*))
 # Plugins
 # --------------------------------------------------------------------------------------------
 
-SENSORS = ("perspective", "thinlens")
+SENSORS = ("orthographic", "perspective", "thinlens")
 FILMS = ("hdrfilm",)
 SAMPLERS = ("independent", "ldsampler", "multijitter", "orthogonal", "stratified")
 #: Mitsuba integrator -> torchrt integrator.
@@ -67,6 +67,7 @@ Spec = dict[str, str]
 
 CAMERA_PROPS: Spec = {"fov": "float", "fov_axis": "str", "focal_length": "str|float", "to_world": "transform"}
 THINLENS_PROPS: Spec = {**CAMERA_PROPS, "aperture_radius": "float", "focus_distance": "float"}
+ORTHOGRAPHIC_PROPS: Spec = {"to_world": "transform", "near_clip": "float", "far_clip": "float"}
 CAMERA_IGNORED = (
     "near_clip",
     "far_clip",

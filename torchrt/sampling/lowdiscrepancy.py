@@ -46,12 +46,8 @@ def _to64(x: torch.Tensor) -> torch.Tensor:
 
 
 def _reverse_bits_i32(x: torch.Tensor) -> torch.Tensor:
-    """:func:`reverse_bits32` on int32 tensors holding uint32 bits (right shifts masked)."""
-    x = ((x >> 1) & 0x55555555) | ((x & 0x55555555) << 1)
-    x = ((x >> 2) & 0x33333333) | ((x & 0x33333333) << 2)
-    x = ((x >> 4) & 0x0F0F0F0F) | ((x & 0x0F0F0F0F) << 4)
-    x = ((x >> 8) & 0x00FF00FF) | ((x & 0x00FF00FF) << 8)
-    return ((x >> 16) & 0xFFFF) | (x << 16)
+    """:func:`reverse_bits32` on int32 tensors holding uint32 bits (a GF(2) matrix, by byte tables)."""
+    return _gf2_product(_REVERSE_BYTES, x)
 
 
 def reverse_bits32(x: torch.Tensor) -> torch.Tensor:
@@ -94,16 +90,51 @@ def owen_scramble(x: torch.Tensor, seed: torch.Tensor | int) -> torch.Tensor:
 _SOBOL_DIM1_I32 = [signed32(v) for v in _SOBOL_DIM1]
 
 
+def _byte_tables(columns: list[int]) -> torch.Tensor:
+    """(4, 256) int32 tables of a GF(2) matrix given by its 32 ``columns``.
+
+    Entry ``[b, v]`` is the XOR of the columns ``8 b + k`` for the set bits ``k`` of ``v``, so the
+    matrix times a 32-bit vector is the XOR of four lookups, one per byte.
+    """
+    rows = []
+    for b in range(4):
+        row = []
+        for v in range(256):
+            acc = 0
+            for k in range(8):
+                if v >> k & 1:
+                    acc ^= columns[8 * b + k]
+            row.append(signed32(acc))
+        rows.append(row)
+    return torch.tensor(rows, dtype=torch.int32)
+
+
+_SOBOL_DIM1_BYTES = _byte_tables(_SOBOL_DIM1).reshape(-1)
+_REVERSE_BYTES = _byte_tables([1 << (31 - k) for k in range(32)]).reshape(-1)
+_ON_DEVICE: dict[tuple[int, torch.device], torch.Tensor] = {}
+
+
+def _gf2_product(table: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+    """The GF(2) matrix of ``table`` (:func:`_byte_tables`, flattened) times each int32 ``x``: four lookups."""
+    key = (id(table), x.device)
+    t = _ON_DEVICE.get(key)
+    if t is None:
+        t = _ON_DEVICE.setdefault(key, table.to(x.device))
+    flat = x.reshape(-1)
+    y = t.index_select(0, flat & 255)
+    for b in (1, 2, 3):
+        y = y ^ t.index_select(0, ((flat >> (8 * b)) & 255) + 256 * b)
+    return y.reshape(x.shape)
+
+
 def sobol_2d_i32(index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """:func:`sobol_2d` on int32 bits."""
-    x = _reverse_bits_i32(index)
-    y = torch.zeros_like(index)
-    # Only the index bits that occur contribute (one host sync: 4 bits at 16 spp instead of 32).
-    top = int(index.min()) if index.numel() else 0
-    bits = 32 if top < 0 else (int(index.max()).bit_length() if index.numel() else 0)
-    for k in range(bits):
-        y = y ^ (((index >> k) & 1) * _SOBOL_DIM1_I32[k])
-    return x, y
+    """:func:`sobol_2d` on int32 bits.
+
+    Both dimensions are GF(2) matrices times the index (bit reversal, and the Pascal matrix for the
+    second), taken one byte at a time through 256-entry tables: four lookups instead of 32
+    conditional XORs.
+    """
+    return _reverse_bits_i32(index), _gf2_product(_SOBOL_DIM1_BYTES, index)
 
 
 def sobol_2d(index: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

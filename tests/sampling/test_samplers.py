@@ -173,3 +173,21 @@ def test_get_pairs_equals_get_2d(name):
     assert block.shape == (1200, 8)
     for k in range(4):
         assert torch.equal(block[:, 2 * k : 2 * k + 2], s.get_2d(pixel, index, 6 + 2 * k))
+
+
+def test_sobol_and_bit_reversal_equal_their_definitions():
+    """The byte-table GF(2) products against the bit-by-bit definitions, over random 32-bit values."""
+    from torchrt.sampling import lowdiscrepancy as ld
+
+    columns = [1 << 31]  # Sobol's second dimension: rows of Pascal's triangle mod 2
+    for _ in range(31):
+        columns.append(columns[-1] ^ (columns[-1] >> 1))
+    i = torch.randint(0, 1 << 32, (20_000,), generator=torch.Generator().manual_seed(5), dtype=torch.int64)
+    rev = torch.zeros_like(i)
+    pascal = torch.zeros_like(i)
+    for k in range(32):
+        bit = (i >> k) & 1
+        rev |= bit << (31 - k)
+        pascal ^= bit * columns[k]
+    x, y = ld.sobol_2d(i)
+    assert torch.equal(ld.reverse_bits32(i), rev) and torch.equal(x, rev) and torch.equal(y, pascal)

@@ -320,7 +320,8 @@ def main(argv: list[str] | None = None) -> int:
     i.add_argument("--accel", choices=ACCELS, help="ray queries: auto (default, TORCHRT_ACCEL), native or tensor")
     i.set_defaults(func=_info)
     st = sub.add_parser("study", help="run the lessons of the talk and print the reproduction table")
-    st.add_argument("--quick", action="store_true", help="small images and references (about a minute)")
+    st.add_argument("--quick", action="store_true",
+                    help="small images and references (about 3 minutes on 2 cores; the full study takes about 40)")
     st.add_argument("--lesson", action="append", help="a lesson id (L1, L2, L5, L6, L7, L8, L13); repeatable")
     st.add_argument("--json", type=Path, help="also write the results as JSON")
     st.add_argument("--cache-dir", type=Path, help="where references are cached (default ~/.cache/torchrt/references)")

@@ -182,3 +182,66 @@ def test_material_table_renders_beckmann_without_a_warning():
     want = rough_conductor_eval(0.3, wo, wi, spec.params["eta"].double(), spec.params["k"].double(), BK)
     torch.testing.assert_close(table.eval(torch.zeros(4, dtype=torch.long), wo, wi), want * spec.params[
         "specular_reflectance"].double())
+
+
+SAMPLE_ALL = [("conductor", "ggx", 0.3, 40), ("conductor", BK, 0.5, 70), ("dielectric", BK, 0.4, 30),
+              ("dielectric", "ggx", 0.3, 140), ("plastic", BK, 0.3, 50)]  # fmt: skip
+
+
+@pytest.mark.parametrize(("kind", "dist", "alpha", "theta"), SAMPLE_ALL)
+def test_sampling_all_normals_chi2(kind, dist, alpha, theta):
+    """Mitsuba's ``sample_visible = false``: normals drawn by D(m) cos(theta_m), with its own density."""
+    wo1 = sph(theta, 20)
+
+    def sample(u):
+        wo = wo1.expand(u.shape[0], 3)
+        if kind == "conductor":
+            wi, _, _, ok = rough_conductor_sample(alpha, wo, u[:, :2], distribution=dist, visible=False)
+            return wi, ok.double()
+        if kind == "dielectric":
+            s = rough_dielectric_sample(alpha, 1.5, wo, u[:, 2], u[:, :2], dist, visible=False)
+        else:
+            s = rough_plastic_sample(RGB, alpha, 1.5, wo, u[:, 2], u[:, :2], dist, visible=False)
+        return s.wi, s.valid.double()
+
+    def pdf(wi):
+        wo = wo1.expand(wi.shape[0], 3)
+        if kind == "conductor":
+            return rough_conductor_pdf(alpha, wo, wi, dist, visible=False)
+        if kind == "dielectric":
+            return rough_dielectric_pdf(alpha, 1.5, wo, wi, dist, visible=False)
+        return rough_plastic_pdf(RGB, alpha, 1.5, wo, wi, dist, visible=False)
+
+    test = ChiSquareTest(SphericalDomain(), sample, pdf, sample_dim=3, sample_count=100_000, res=25, ires=16, seed=8)
+    assert test.run(significance=0.01, test_count=len(SAMPLE_ALL)), "\n".join(test.messages)
+
+
+def test_sampling_all_normals_weights_are_eval_over_pdf():
+    u = torch.rand(50_000, 3, generator=torch.Generator().manual_seed(9), dtype=F64)
+    wo = sph(35, 10, u.shape[0])
+    wi, w, p, ok = rough_conductor_sample(0.3, wo, u[:, :2], distribution=BK, visible=False)
+    torch.testing.assert_close(w[ok], rough_conductor_eval(0.3, wo[ok], wi[ok], distribution=BK) / p[ok][:, None])
+    s = rough_dielectric_sample(0.3, 1.5, wo, u[:, 2], u[:, :2], BK, visible=False)
+    v = s.valid
+    want = rough_dielectric_eval(0.3, 1.5, wo[v], s.wi[v], BK) / s.pdf[v][:, None]
+    torch.testing.assert_close(s.weight[v], want)
+    # the same expected albedo as visible-normal sampling (both unbiased), within noise
+    vis = rough_dielectric_sample(0.3, 1.5, wo, u[:, 2], u[:, :2], BK)
+    a, b = s.weight[:, 0], vis.weight[:, 0]
+    assert abs(float(a.mean() - b.mean())) < 4 * float((a.var() / len(a) + b.var() / len(b)).sqrt())
+
+
+def test_pdf_without_visible_sampling_agrees_with_mitsuba(mitsuba):
+    mi = mitsuba
+    for dist, rtol in (("ggx", 2e-5), (BK, 1e-2)):
+        cond = mi.load_dict({"type": "roughconductor", "alpha": 0.3, "distribution": dist, "sample_visible": False})
+        plas = mi.load_dict({"type": "roughplastic", "alpha": 0.3, "distribution": dist, "sample_visible": False,
+                             "diffuse_reflectance": {"type": "rgb", "value": RGB.tolist()}})  # fmt: skip
+        for a, b in PAIRS:
+            wo, wi = sph(*a), sph(*b)
+            _, pdf = _mi_eval(mi, cond, wo, wi)
+            assert float(rough_conductor_pdf(0.3, wo, wi, dist, visible=False)[0]) == pytest.approx(pdf, rel=rtol)
+            _, pdf = _mi_eval(mi, plas, wo, wi)
+            eta = 1.49 / 1.000277  # Mitsuba: polypropylene in air
+            got = float(rough_plastic_pdf(RGB, 0.3, eta, wo, wi, dist, visible=False)[0])
+            assert got == pytest.approx(pdf, rel=max(rtol, 2e-5))

@@ -16,7 +16,7 @@ import math
 
 import torch
 
-from torchrt.materials.microfacet import microfacet_d, microfacet_g1, sample_visible_normal, visible_normal_pdf
+from torchrt.materials.microfacet import microfacet_d, microfacet_g1, normal_pdf, sample_normal
 from torchrt.sampling.warps import square_to_cosine_hemisphere, square_to_cosine_hemisphere_pdf
 
 __all__ = [
@@ -102,12 +102,17 @@ def rough_conductor_eval(
     return _fresnel((wo * m).sum(1), eta, k) * value[:, None]
 
 
-def rough_conductor_pdf(alpha: float, wo: torch.Tensor, wi: torch.Tensor, distribution: str = "ggx") -> torch.Tensor:
-    """Density of ``wi`` under visible-normal sampling: ``D_wo(m) / (4 |wo . m|)`` per unit solid angle."""
+def rough_conductor_pdf(
+    alpha: float, wo: torch.Tensor, wi: torch.Tensor, distribution: str = "ggx", visible: bool = True
+) -> torch.Tensor:
+    """Density of ``wi`` per unit solid angle: ``D_wo(m) / (4 |wo . m|)``.
+
+    With ``visible`` False (normals drawn by ``D cos``): ``D(m) cos theta_m / (4 |wo . m|)``.
+    """
     ok = _same_side(wo, wi)
     m = torch.nn.functional.normalize(wo + wi, dim=1)
     dot = (wo * m).sum(1).abs().clamp(min=1e-30)
-    pdf = visible_normal_pdf(wo, m, alpha, distribution) / (4.0 * dot)
+    pdf = normal_pdf(wo, m, alpha, distribution, visible) / (4.0 * dot)
     return torch.where(ok, pdf, torch.zeros_like(pdf))
 
 
@@ -118,11 +123,15 @@ def rough_conductor_sample(
     eta: torch.Tensor | None = None,
     k: torch.Tensor | None = None,
     distribution: str = "ggx",
+    visible: bool = True,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Reflect ``wo`` about a visible normal; ``valid`` is False where the reflection goes below the surface."""
-    m = sample_visible_normal(wo, u, alpha, distribution)
+    """Reflect ``wo`` about a sampled normal (visible from ``wo``, or by ``D cos`` when not ``visible``).
+
+    ``valid`` is False where the reflection goes below the surface.
+    """
+    m = sample_normal(wo, u, alpha, distribution, visible)
     wi = 2.0 * (wo * m).sum(1, keepdim=True) * m - wo
-    pdf = rough_conductor_pdf(alpha, wo, wi, distribution)
+    pdf = rough_conductor_pdf(alpha, wo, wi, distribution, visible)
     valid = (pdf > 0) & _same_side(wo, wi)
     f = rough_conductor_eval(alpha, wo, wi, eta, k, distribution)
     weight = torch.where(valid[:, None], f / pdf.clamp(min=1e-30)[:, None], torch.zeros_like(f))

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import torch
 
-from torchrt.materials.microfacet import microfacet_d, microfacet_g1, sample_visible_normal, visible_normal_pdf
+from torchrt.materials.microfacet import microfacet_d, microfacet_g1, normal_pdf, sample_normal
 from torchrt.materials.record import BSDFSample
 
 __all__ = [
@@ -182,12 +182,13 @@ def _rough_pdf_terms(
     refl: torch.Tensor,
     eta_rel: torch.Tensor,
     distribution: str = "ggx",
+    visible: bool = True,
 ) -> torch.Tensor:
     """Visible-normal density of ``m`` times lobe probability times ``|dm/dwi|``, with Mitsuba's side filters."""
     dot_o, dot_i = (wo * m).sum(1), (wi * m).sum(1)
     ok = (wo[:, 2] != 0) & (dot_o * wo[:, 2] > 0) & (dot_i * wi[:, 2] > 0)
     sign = torch.where(wo[:, 2] < 0, -1.0, 1.0).to(wo.dtype)
-    pdf_m = visible_normal_pdf(wo * sign[:, None], m, alpha, distribution)
+    pdf_m = normal_pdf(wo * sign[:, None], m, alpha, distribution, visible)
     f = fresnel_dielectric(dot_o, eta)[0]
     prob = torch.where(refl, f, 1.0 - f)
     jac_r = 1.0 / (4.0 * dot_i).abs().clamp(min=1e-30)
@@ -197,7 +198,7 @@ def _rough_pdf_terms(
 
 
 def rough_dielectric_pdf(
-    alpha: float, eta: float, wo: torch.Tensor, wi: torch.Tensor, distribution: str = "ggx"
+    alpha: float, eta: float, wo: torch.Tensor, wi: torch.Tensor, distribution: str = "ggx", visible: bool = True
 ) -> torch.Tensor:
     """Density of ``wi`` (N,) per unit solid angle under :func:`rough_dielectric_sample`.
 
@@ -208,11 +209,17 @@ def rough_dielectric_pdf(
         Mitsuba 3 ``RoughDielectric::pdf`` (``src/bsdfs/roughdielectric.cpp``, ``sample_visible=true``).
     """
     m, refl, eta_rel = _half_vector(eta, wo, wi)
-    return _rough_pdf_terms(alpha, eta, wo, wi, m, refl, eta_rel, distribution)
+    return _rough_pdf_terms(alpha, eta, wo, wi, m, refl, eta_rel, distribution, visible)
 
 
 def rough_dielectric_sample(
-    alpha: float, eta: float, wo: torch.Tensor, u_lobe: torch.Tensor, u2: torch.Tensor, distribution: str = "ggx"
+    alpha: float,
+    eta: float,
+    wo: torch.Tensor,
+    u_lobe: torch.Tensor,
+    u2: torch.Tensor,
+    distribution: str = "ggx",
+    visible: bool = True,
 ) -> BSDFSample:
     """Sample a visible normal ``m`` (Heitz 2018) of ``±wo``, then reflect (probability ``F(wo.m)``) or refract.
 
@@ -227,12 +234,16 @@ def rough_dielectric_sample(
     """
     cos_o = wo[:, 2]
     sign = torch.where(cos_o < 0, -1.0, 1.0).to(wo.dtype)
-    m = sample_visible_normal(wo * sign[:, None], u2, alpha, distribution)
+    m = sample_normal(wo * sign[:, None], u2, alpha, distribution, visible)
     f, cos_t, eta_it, eta_ti = fresnel_dielectric((wo * m).sum(1), eta)  # eta_it: ior of wi's side / wo's
     sel_r = u_lobe.reshape(-1) <= f
     wi = torch.where(sel_r[:, None], reflect(wo, m), refract(wo, cos_t, eta_ti, m))
-    weight = smith_g1_oriented(wi, m, alpha, distribution) * torch.where(sel_r, torch.ones_like(f), eta_ti * eta_ti)
-    pdf = _rough_pdf_terms(alpha, eta, wo, wi, m, sel_r, eta_it, distribution)
+    pdf = _rough_pdf_terms(alpha, eta, wo, wi, m, sel_r, eta_it, distribution, visible)
+    if visible:
+        weight = smith_g1_oriented(wi, m, alpha, distribution) * torch.where(sel_r, torch.ones_like(f), eta_ti * eta_ti)
+    else:  # the visible-normal cancellation does not hold: eval over pdf
+        value = rough_dielectric_eval(alpha, eta, wo, wi, distribution)[:, 0]
+        weight = torch.where(pdf > 0, value / pdf.clamp(min=1e-30), torch.zeros_like(pdf))
     valid = (cos_o != 0) & (weight > 0) & (pdf > 0)
     zero = torch.zeros_like(pdf)
     return BSDFSample(

@@ -32,6 +32,8 @@ __all__ = [
     "ggx_visible_normal_pdf",
     "microfacet_d",
     "microfacet_g1",
+    "normal_pdf",
+    "sample_normal",
     "sample_visible_normal",
     "visible_normal_pdf",
 ]
@@ -235,3 +237,34 @@ def visible_normal_pdf(
     if distribution == "ggx":
         return ggx_visible_normal_pdf(wo, m, alpha)
     return beckmann_visible_normal_pdf(wo, m, alpha)
+
+
+def sample_normal(
+    wo: torch.Tensor, u: torch.Tensor, alpha: torch.Tensor | float, distribution: str = "ggx", visible: bool = True
+) -> torch.Tensor:
+    """A microfacet normal: visible from ``wo`` (``visible``, Mitsuba's default), else drawn by ``D(m) cos theta_m``.
+
+    The second is Mitsuba 3's ``sample_visible = false`` (Walter et al. 2007, eqs. 28-29 and
+    35-36): ``tan^2 theta = alpha^2 u / (1 - u)`` for GGX, ``-alpha^2 log(1 - u)`` for Beckmann,
+    ``phi = 2 pi u'``; its density is :func:`normal_pdf` with ``visible=False``.
+    """
+    if visible:
+        return sample_visible_normal(wo, u, alpha, distribution)
+    _check(distribution)
+    a2 = torch.as_tensor(alpha, dtype=torch.float64, device=wo.device) ** 2
+    u0 = u[:, 0].to(torch.float64).clamp(max=1.0 - 1e-12)
+    tan2 = a2 * u0 / (1.0 - u0) if distribution == "ggx" else -a2 * torch.log1p(-u0)
+    cos = torch.rsqrt(1.0 + tan2)
+    sin = (1.0 - cos * cos).clamp(min=0.0).sqrt()
+    phi = 2.0 * math.pi * u[:, 1].to(torch.float64)
+    m = torch.stack([sin * torch.cos(phi), sin * torch.sin(phi), cos], 1)
+    return m.to(wo.dtype)
+
+
+def normal_pdf(
+    wo: torch.Tensor, m: torch.Tensor, alpha: torch.Tensor | float, distribution: str = "ggx", visible: bool = True
+) -> torch.Tensor:
+    """Density of :func:`sample_normal` per unit solid angle of ``m``: ``D_wo(m)``, or ``D(m) cos theta_m``."""
+    if visible:
+        return visible_normal_pdf(wo, m, alpha, distribution)
+    return microfacet_d(m, alpha, distribution) * m[:, 2].clamp(min=0.0)

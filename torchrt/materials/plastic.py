@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from torchrt.materials.dielectric import fresnel_dielectric, reflect, smith_g1_oriented
-from torchrt.materials.microfacet import microfacet_d, microfacet_g1, sample_visible_normal
+from torchrt.materials.microfacet import microfacet_d, microfacet_g1, normal_pdf, sample_normal, sample_visible_normal
 from torchrt.materials.record import BSDFSample
 from torchrt.sampling.warps import (
     square_to_cosine_hemisphere,
@@ -253,6 +253,7 @@ def _rough_prob_specular(diffuse_reflectance: torch.Tensor, t_o: torch.Tensor) -
 def _rough_plastic_eval_pdf(
     diffuse_reflectance: torch.Tensor, alpha: float, eta: float, wo: torch.Tensor, wi: torch.Tensor,
     distribution: str = "ggx",
+    visible: bool = True,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Shared terms of :func:`rough_plastic_eval` and :func:`rough_plastic_pdf`: ``(eval (N,3), pdf (N,))``."""
     ok = _active(wo, wi)
@@ -261,6 +262,8 @@ def _rough_plastic_eval_pdf(
     cos_o = wo[:, 2].clamp(min=1e-30)
     d_g1 = microfacet_d(h, alpha, distribution) * smith_g1_oriented(wo, h, alpha, distribution) / (4.0 * cos_o)
     spec = fresnel_dielectric((wo * h).sum(1), eta)[0] * d_g1 * smith_g1_oriented(wi, h, alpha, distribution)
+    if not visible:  # the specular lobe's density when normals are drawn by D cos (Mitsuba's sample_visible=false)
+        d_g1 = normal_pdf(wo, h, alpha, distribution, False) / (4.0 * (wo * h).sum(1).abs().clamp(min=1e-30))
     t_o, t_i = _lerp_table(table, wo[:, 2]), _lerp_table(table, wi[:, 2])
     diff = wi[:, 2] / math.pi * t_o * t_i / (eta * eta)
     p_s = _rough_prob_specular(diffuse_reflectance, t_o)
@@ -271,7 +274,7 @@ def _rough_plastic_eval_pdf(
 
 def rough_plastic_eval(
     diffuse_reflectance: torch.Tensor, alpha: float, eta: float, wo: torch.Tensor, wi: torch.Tensor,
-    distribution: str = "ggx",
+    distribution: str = "ggx", visible: bool = True,
 ) -> torch.Tensor:
     """Rough plastic times ``cos theta_i`` (N,3): GGX specular ``F D G / (4 cos_o)`` plus the diffuse term.
 
@@ -281,12 +284,12 @@ def rough_plastic_eval(
     References:
         Mitsuba 3 ``RoughPlastic::eval`` (``src/bsdfs/roughplastic.cpp``).
     """
-    return _rough_plastic_eval_pdf(diffuse_reflectance, alpha, eta, wo, wi, distribution)[0]
+    return _rough_plastic_eval_pdf(diffuse_reflectance, alpha, eta, wo, wi, distribution, visible)[0]
 
 
 def rough_plastic_pdf(
     diffuse_reflectance: torch.Tensor, alpha: float, eta: float, wo: torch.Tensor, wi: torch.Tensor,
-    distribution: str = "ggx",
+    distribution: str = "ggx", visible: bool = True,
 ) -> torch.Tensor:
     """Density (N,) per unit solid angle of :func:`rough_plastic_sample`, a mixture of two lobes.
 
@@ -296,7 +299,7 @@ def rough_plastic_pdf(
     References:
         Mitsuba 3 ``RoughPlastic::pdf`` (``src/bsdfs/roughplastic.cpp``, ``sample_visible=true``).
     """
-    return _rough_plastic_eval_pdf(diffuse_reflectance, alpha, eta, wo, wi, distribution)[1]
+    return _rough_plastic_eval_pdf(diffuse_reflectance, alpha, eta, wo, wi, distribution, visible)[1]
 
 
 def rough_plastic_sample(
@@ -307,6 +310,7 @@ def rough_plastic_sample(
     u_lobe: torch.Tensor,
     u2: torch.Tensor,
     distribution: str = "ggx",
+    visible: bool = True,
 ) -> BSDFSample:
     """Sample rough plastic: a GGX visible-normal reflection with probability ``P(spec)``, else cosine-weighted.
 
@@ -320,9 +324,9 @@ def rough_plastic_sample(
     table, _ = rough_plastic_tables(float(alpha), float(eta), distribution)
     p_s = _rough_prob_specular(diffuse_reflectance, _lerp_table(table, wo[:, 2]))
     spec = u_lobe.reshape(-1) < p_s
-    m = sample_visible_normal(wo, u2, alpha, distribution)
+    m = sample_normal(wo, u2, alpha, distribution, visible)
     wi = torch.where(spec[:, None], reflect(wo, m), square_to_cosine_hemisphere(u2).to(wo.dtype))
-    f, pdf = _rough_plastic_eval_pdf(diffuse_reflectance, alpha, eta, wo, wi, distribution)
+    f, pdf = _rough_plastic_eval_pdf(diffuse_reflectance, alpha, eta, wo, wi, distribution, visible)
     valid = _active(wo, wi) & (pdf > 0)
     zero = torch.zeros_like(pdf)
     w = torch.where(valid[:, None], f / pdf.clamp(min=1e-30)[:, None], zero[:, None])

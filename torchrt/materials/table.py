@@ -100,17 +100,18 @@ def _rough_conductor(spec: MaterialSpec) -> _Bsdf:
 
     alpha = max(spec.params["alpha"], 1e-4)
     dist = spec.params.get("distribution", "ggx")
+    vis = bool(spec.params.get("sample_visible", True))
 
     def eval_(wo: torch.Tensor, wi: torch.Tensor, c: Colours) -> torch.Tensor:
         f = rough_conductor_eval(alpha, wo, wi, _opt(c, "eta", wo), _opt(c, "k", wo), dist)
         return c["specular_reflectance"].to(wo) * f
 
     def sample(wo: torch.Tensor, ul: torch.Tensor, u: torch.Tensor, c: Colours) -> BSDFSample:
-        s = rough_conductor_sample(alpha, wo, u, _opt(c, "eta", wo), _opt(c, "k", wo), dist)
+        s = rough_conductor_sample(alpha, wo, u, _opt(c, "eta", wo), _opt(c, "k", wo), dist, vis)
         s = _as_sample(s, wo.shape[0], wo.device)
         return s._replace(weight=s.weight * c["specular_reflectance"].to(wo))
 
-    return _Bsdf(eval_, lambda wo, wi, c: rough_conductor_pdf(alpha, wo, wi, dist), sample, False)
+    return _Bsdf(eval_, lambda wo, wi, c: rough_conductor_pdf(alpha, wo, wi, dist, vis), sample, False)
 
 
 def _from_module(spec: MaterialSpec) -> _Bsdf:
@@ -121,6 +122,7 @@ def _from_module(spec: MaterialSpec) -> _Bsdf:
     eta = p["int_ior"] / p["ext_ior"]
     alpha = max(p.get("alpha", 0.0), 1e-4)
     dist = p.get("distribution", "ggx")
+    vis = bool(p.get("sample_visible", True))
     if spec.type == "dielectric":
 
         def sample(wo: torch.Tensor, ul: torch.Tensor, u: torch.Tensor, c: Colours) -> BSDFSample:
@@ -130,9 +132,9 @@ def _from_module(spec: MaterialSpec) -> _Bsdf:
     if spec.type == "roughdielectric":
         return _Bsdf(
             lambda wo, wi, c: dielectric.rough_dielectric_eval(alpha, eta, wo, wi, dist),
-            lambda wo, wi, c: dielectric.rough_dielectric_pdf(alpha, eta, wo, wi, dist),
+            lambda wo, wi, c: dielectric.rough_dielectric_pdf(alpha, eta, wo, wi, dist, vis),
             lambda wo, ul, u, c: _as_sample(
-                dielectric.rough_dielectric_sample(alpha, eta, wo, ul, u, dist), len(wo), wo.device
+                dielectric.rough_dielectric_sample(alpha, eta, wo, ul, u, dist, vis), len(wo), wo.device
             ),
             False,
         )
@@ -149,9 +151,9 @@ def _from_module(spec: MaterialSpec) -> _Bsdf:
         )
     return _Bsdf(
         lambda wo, wi, c: plastic.rough_plastic_eval(r(c, wo), alpha, eta, wo, wi, dist),
-        lambda wo, wi, c: plastic.rough_plastic_pdf(r(c, wo), alpha, eta, wo, wi, dist),
+        lambda wo, wi, c: plastic.rough_plastic_pdf(r(c, wo), alpha, eta, wo, wi, dist, vis),
         lambda wo, ul, u, c: _as_sample(
-            plastic.rough_plastic_sample(r(c, wo), alpha, eta, wo, ul, u, dist), len(wo), wo.device
+            plastic.rough_plastic_sample(r(c, wo), alpha, eta, wo, ul, u, dist, vis), len(wo), wo.device
         ),
         False,
     )

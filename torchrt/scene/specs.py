@@ -90,17 +90,25 @@ def _check_keys(d: dict[str, Any], allowed: set[str], what: str) -> None:
         )
 
 
+#: The keys every rough BSDF adds to its smooth counterpart's.
+_ROUGH_KEYS = {"alpha", "distribution", "sample_visible"}
+
+
 def _rough(d: dict[str, Any], what: str, out: dict[str, Any]) -> None:
     out["alpha"] = _number(d.get("alpha", 0.1), f"{what}.alpha", 0.0, 1.0)
     dist = d.get("distribution", "ggx")
     if dist not in _DISTRIBUTIONS:
         raise SpecError(f"{what}.distribution: {dist!r} is not one of {', '.join(_DISTRIBUTIONS)}")
     out["distribution"] = dist
+    visible = d.get("sample_visible", True)
+    if not isinstance(visible, bool):
+        raise SpecError(f"{what}.sample_visible: expected true or false, got {visible!r}")
+    out["sample_visible"] = visible
 
 
 def _conductor(d: dict[str, Any], what: str, rough: bool) -> MaterialSpec:
     _check_keys(
-        d, {"material", "eta", "k", "specular_reflectance"} | ({"alpha", "distribution"} if rough else set()), what
+        d, {"material", "eta", "k", "specular_reflectance"} | (_ROUGH_KEYS if rough else set()), what
     )
     out: dict[str, Any] = {}
     if "eta" in d or "k" in d:
@@ -126,7 +134,7 @@ def _conductor(d: dict[str, Any], what: str, rough: bool) -> MaterialSpec:
 
 
 def _dielectric(d: dict[str, Any], what: str, rough: bool) -> MaterialSpec:
-    _check_keys(d, {"int_ior", "ext_ior"} | ({"alpha", "distribution"} if rough else set()), what)
+    _check_keys(d, {"int_ior", "ext_ior"} | (_ROUGH_KEYS if rough else set()), what)
     out = {
         "int_ior": _ior(d.get("int_ior", "bk7"), f"{what}.int_ior"),
         "ext_ior": _ior(d.get("ext_ior", "air"), f"{what}.ext_ior"),
@@ -138,7 +146,7 @@ def _dielectric(d: dict[str, Any], what: str, rough: bool) -> MaterialSpec:
 
 def _plastic(d: dict[str, Any], what: str, rough: bool) -> MaterialSpec:
     _check_keys(
-        d, {"diffuse_reflectance", "int_ior", "ext_ior"} | ({"alpha", "distribution"} if rough else set()), what
+        d, {"diffuse_reflectance", "int_ior", "ext_ior"} | (_ROUGH_KEYS if rough else set()), what
     )
     out: dict[str, Any] = {
         "diffuse_reflectance": _color(d.get("diffuse_reflectance", 0.5), f"{what}.diffuse_reflectance"),

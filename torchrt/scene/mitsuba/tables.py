@@ -94,7 +94,7 @@ SAMPLER_IGNORED = ("jitter", "scramble_type")
 INTEGRATOR_PROPS: Spec = {"max_depth": "int"}
 INTEGRATOR_IGNORED = ("rr_depth", "hide_emitters", "emitter_samples", "bsdf_samples", "samples_per_pass")
 
-_ROUGH: Spec = {"alpha": "float", "distribution": "str"}
+_ROUGH: Spec = {"alpha": "float", "distribution": "str", "sample_visible": "bool"}
 _CONDUCTOR: Spec = {"material": "str", "eta": "color", "k": "color"}
 _DIELECTRIC: Spec = {"int_ior": "ior", "ext_ior": "ior"}
 _PLASTIC: Spec = {"diffuse_reflectance": "color", "int_ior": "ior", "ext_ior": "ior"}
@@ -109,10 +109,8 @@ BSDF_PROPS: dict[str, Spec] = {
     "roughplastic": {**_PLASTIC, **_ROUGH},
 }
 BSDF_IGNORED: dict[str, tuple[str, ...]] = {
-    "roughconductor": ("sample_visible",),
-    "roughdielectric": ("sample_visible",),
     "plastic": ("nonlinear",),
-    "roughplastic": ("nonlinear", "sample_visible"),
+    "roughplastic": ("nonlinear",),
 }
 
 _MESH_PROPS: Spec = {"filename": "filename", "face_normals": "bool", "flip_normals": "bool", "to_world": "transform"}

@@ -127,6 +127,12 @@ SCENES = {
         4,
         "an orthographic sensor (scaled to_world) over diffuse shapes under a rectangular area light",
     ),
+    "checkerboard": ValidationScene(
+        ROOT / "scenes" / "validation" / "checkerboard.xml",
+        {},
+        4,
+        "checkerboard-textured diffuse rectangle and sphere (to_uv scales), area light and constant sky",
+    ),
 }
 
 

@@ -487,7 +487,7 @@ def test_texture_inside_bsdf(tmp_path):
     </texture>
 </bsdf>""",
     )
-    raises_at(path, "<texture", r'<texture type="bitmap" name="reflectance">', "rgb", "spectrum")
+    raises_at(path, "<texture", r'<texture type="bitmap" name="reflectance">', "supported: checkerboard")
 
 
 def test_medium_inside_shape(tmp_path):
@@ -717,3 +717,18 @@ def test_references_match_their_scenes(name):
     lit = channels["color"] > 0
     relative = channels["variance"][lit].sqrt() / channels["color"][lit]
     assert float(relative.median()) < 0.03
+
+
+def test_checkerboard_texture_on_diffuse_reflectance(tmp_path):
+    body = ('<bsdf type="diffuse" id="floor">\n<texture type="checkerboard" name="reflectance">'
+            '<rgb name="color0" value="0.9"/><transform name="to_uv"><scale x="4" y="2"/></transform>'
+            '</texture></bsdf>')  # fmt: skip
+    path = write(tmp_path, body)
+    tex = mitsuba_to_dict(path)["materials"]["floor"]["reflectance"]
+    assert tex["type"] == "checkerboard" and tex["color0"] == [0.9, 0.9, 0.9]
+    assert tex["to_uv"] == [[4.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 1.0]]
+    body = '<bsdf type="roughplastic">\n<texture type="checkerboard" name="diffuse_reflectance"/></bsdf>'
+    bad = write(tmp_path, body)
+    raises_at(bad, "texture", "<texture", "supported: ")
+    bad = write(tmp_path, '<bsdf type="diffuse">\n<texture type="checkerboard" name="alpha"/></bsdf>')
+    raises_at(bad, "texture", "<texture", "not supported; supported: reflectance")

@@ -31,6 +31,7 @@ SCENES = {
     "mitsuba_defaults": (ROOT / "scenes" / "validation" / "mitsuba_defaults.xml", {}),
     "spot_directional": (ROOT / "scenes" / "validation" / "spot_directional.xml", {}),
     "orthographic": (ROOT / "scenes" / "validation" / "orthographic.xml", {}),
+    "checkerboard": (ROOT / "scenes" / "validation" / "checkerboard.xml", {}),
 }
 
 

@@ -149,10 +149,11 @@ def shade_path(
     use_light = options.strategy in ("mis", "light")
     use_bsdf_hits = options.strategy in ("mis", "bsdf")
     gbuf: dict[str, torch.Tensor] = {}
+    textured = materials.has_textures
     depth = 0
     while lane.numel():
         hits = scene.trace(o, d)
-        si = scene.interaction(o, d, hits)
+        si = scene.interaction(o, d, hits, with_uv=textured)
         # ---- emission along the ray (MIS against the light sample of the previous vertex)
         if options.strategy == "light":
             counted = prev_delta
@@ -190,6 +191,7 @@ def shade_path(
             break
         lane, beta, pix, idx, d, rough_seen = _take(keep, lane, beta, pix, idx, d, rough_seen)
         p, ng, ns, shape_id = _take(keep, si.p, si.n, si.ns, si.shape_id)
+        uv = si.uv.index_select(0, keep) if si.uv is not None else None
         mat = materials.material_of(shape_id)
         if regular:
             mat = materials.regularized_id(mat, rough_seen)
@@ -203,7 +205,7 @@ def shade_path(
             smooth = materials.delta_only(mat)
             ls = lights.sample_li(p, ns, u_sel_lobe[:, 0], u_light)
             wl = _to_local(ls.wi, s, t, ns)
-            f, pdf_b = materials.eval_pdf(mat, wo, wl, with_pdf=use_bsdf_hits)
+            f, pdf_b = materials.eval_pdf(mat, wo, wl, with_pdf=use_bsdf_hits, uv=uv)
             ok = ls.valid & ~smooth & (f > 0).any(1)
             if pdf_b is None:
                 pdf_b = torch.zeros_like(ls.pdf)
@@ -225,7 +227,7 @@ def shade_path(
                 if depth >= 1:
                     indirect.index_add_(0, lane.index_select(0, test), nee_vis)
         # ---- BSDF sampling
-        bs = materials.sample(mat, wo, u_sel_lobe[:, 1], u_bsdf)
+        bs = materials.sample(mat, wo, u_sel_lobe[:, 1], u_bsdf, uv)
         beta = beta * bs.weight
         wi = _to_world(bs.wi, s, t, ns)
         live = bs.valid & (beta > 0).any(1)
@@ -260,7 +262,7 @@ def _gbuffer(
     depth = ((si.p - origin) * forward).sum(1, keepdim=True)
     mat = materials.material_of(si.shape_id)
     return {
-        "albedo": materials.albedo(mat).to(origin.dtype),
+        "albedo": materials.albedo(mat, si.uv).to(origin.dtype),
         "normal": torch.where(valid, n, torch.zeros_like(n)),
         "depth": torch.where(valid, depth, torch.full_like(depth, math.inf)),
         "position": si.p,

@@ -21,7 +21,8 @@ from typing import Any
 import torch
 
 from torchrt.materials.record import BSDFSample
-from torchrt.scene.specs import MaterialSpec, parse_material
+from torchrt.materials.textures import eval_texture
+from torchrt.scene.specs import MaterialSpec, TextureSpec, parse_material
 
 __all__ = ["BSDFSample", "MaterialTable"]
 
@@ -198,6 +199,13 @@ def _make(spec: MaterialSpec) -> _Bsdf:
 _DESCRIPTIVE = frozenset({"material"})
 
 
+def _textures(spec: MaterialSpec) -> dict[str, TextureSpec]:
+    """The textured parameters of a material (of the one it wraps, for ``twosided``)."""
+    if spec.type == "twosided":
+        return _textures(spec.params["bsdf"])
+    return {k: v for k, v in spec.params.items() if isinstance(v, TextureSpec)}
+
+
 def _kind(spec: MaterialSpec) -> tuple[Hashable, Colours]:
     """A material's kind (its type and scalar parameters) and its colour (tensor) parameters.
 
@@ -212,7 +220,9 @@ def _kind(spec: MaterialSpec) -> tuple[Hashable, Colours]:
     for name, value in sorted(spec.params.items()):
         if name in _DESCRIPTIVE:
             continue
-        if isinstance(value, torch.Tensor):
+        if isinstance(value, TextureSpec):
+            key.append((name, "texture", id(value)))  # textured materials are kinds of their own
+        elif isinstance(value, torch.Tensor):
             colours[name] = value.detach().reshape(-1)
             key.append((name, tuple(colours[name].shape)))
         else:
@@ -284,6 +294,8 @@ class MaterialTable:
             members[keys[key]].append(colours)
         first = {k: i for i, k in reversed(list(enumerate(kind_of)))}
         self._kinds = [_make(specs[first[k]]) for k in range(len(members))]
+        self._kind_textures = [_textures(specs[first[k]]) for k in range(len(members))]
+        self._textured = torch.tensor([bool(_textures(s)) for s in specs], dtype=torch.bool, device=device)
         self._kind_colours = [
             {name: torch.stack([m[name] for m in rows]).to(device) for name in rows[0]} for rows in members
         ]
@@ -291,6 +303,11 @@ class MaterialTable:
         self._row_of = torch.tensor(row_of, dtype=torch.int64, device=device)
         self._albedo = torch.stack([s.albedo.float() for s in specs]).to(device)
         self._delta_only = torch.tensor([self._kinds[k].delta_only for k in kind_of], device=device)
+
+    @property
+    def has_textures(self) -> bool:
+        """Whether any material is textured (shading then needs each lane's uv)."""
+        return bool(self._textured.any())
 
     @property
     def num_kinds(self) -> int:
@@ -327,16 +344,30 @@ class MaterialTable:
             return torch.zeros_like(shape_id)
         return torch.where(shape_id >= 0, self.shape_material.index_select(0, shape_id.clamp(min=0)), -1)
 
-    def albedo(self, mat: torch.Tensor) -> torch.Tensor:
-        """(N,3) G-buffer albedo (diffuse reflectance, or the specular colour of metals; 0 for -1)."""
-        a = self._albedo.index_select(0, mat.clamp(min=0))
+    def albedo(self, mat: torch.Tensor, uv: torch.Tensor | None = None) -> torch.Tensor:
+        """(N,3) G-buffer albedo (diffuse reflectance, or the specular colour of metals; 0 for -1).
+
+        Textured materials give their texture's colour at ``uv`` (N,2); without ``uv``, its mean.
+        """
+        safe = mat.clamp(min=0)
+        a = self._albedo.index_select(0, safe)
+        if uv is not None and bool(self._textured.any()):
+            for m, spec in enumerate(self.specs):
+                tex = _textures(spec)
+                if "reflectance" in tex or "diffuse_reflectance" in tex:
+                    lanes = (mat == m).nonzero().flatten()
+                    if lanes.numel():
+                        t = tex.get("reflectance", tex.get("diffuse_reflectance"))
+                        a = a.index_copy(0, lanes, eval_texture(t, uv.index_select(0, lanes)).to(a.dtype))
         return torch.where((mat >= 0)[:, None], a, torch.zeros_like(a))
 
     def delta_only(self, mat: torch.Tensor) -> torch.Tensor:
         """(N,) True where the material has only delta lobes (next-event estimation cannot help)."""
         return self._delta_only.index_select(0, mat.clamp(min=0)) & (mat >= 0)
 
-    def _groups(self, mat: torch.Tensor) -> Iterator[tuple[_Bsdf, torch.Tensor | None, Colours]]:
+    def _groups(
+        self, mat: torch.Tensor, uv: torch.Tensor | None = None
+    ) -> Iterator[tuple[_Bsdf, torch.Tensor | None, Colours]]:
         """Per kind present: its BSDF, the lanes (None: every lane) and their colour rows.
 
         One host synchronisation (the per-kind lane counts) per call; a batch of one kind is
@@ -357,9 +388,13 @@ class MaterialTable:
             if count == 0:
                 continue
             table = self._kind_colours[k]
+            textures = self._kind_textures[k]
+            if textures and uv is None:
+                raise ValueError("a textured material needs the lanes' uv coordinates")
             if count == n:
                 single = next(iter(table.values())).shape[0] == 1 if table else True
                 colours = {name: t[0] if single else t.index_select(0, rows) for name, t in table.items()}
+                colours |= {name: eval_texture(tex, uv) for name, tex in textures.items()}  # type: ignore[arg-type]
                 yield self._kinds[k], None, colours
                 continue
             idx = (kind == k).nonzero().flatten()
@@ -368,16 +403,23 @@ class MaterialTable:
             else:
                 r = rows.index_select(0, idx)
                 colours = {name: t.index_select(0, r) for name, t in table.items()}
+            if textures:
+                lanes_uv = uv.index_select(0, idx)  # type: ignore[union-attr]
+                colours |= {name: eval_texture(tex, lanes_uv) for name, tex in textures.items()}
             yield self._kinds[k], idx, colours
 
-    def eval(self, mat: torch.Tensor, wo: torch.Tensor, wi: torch.Tensor) -> torch.Tensor:
-        """(N,3) ``f(wo, wi) |cos theta_i|`` per lane (0 for material -1)."""
-        return self.eval_pdf(mat, wo, wi, with_pdf=False)[0]
+    def eval(
+        self, mat: torch.Tensor, wo: torch.Tensor, wi: torch.Tensor, uv: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """(N,3) ``f(wo, wi) |cos theta_i|`` per lane (0 for material -1); ``uv`` (N,2) for textured materials."""
+        return self.eval_pdf(mat, wo, wi, with_pdf=False, uv=uv)[0]
 
-    def pdf(self, mat: torch.Tensor, wo: torch.Tensor, wi: torch.Tensor) -> torch.Tensor:
+    def pdf(
+        self, mat: torch.Tensor, wo: torch.Tensor, wi: torch.Tensor, uv: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """(N,) solid-angle density with which :meth:`sample` would choose ``wi``."""
         out = torch.zeros_like(wo[:, 0])
-        for bsdf, idx, c in self._groups(mat):
+        for bsdf, idx, c in self._groups(mat, uv):
             if idx is None:
                 out = bsdf.pdf(wo, wi, c).to(out.dtype)
             else:
@@ -385,12 +427,13 @@ class MaterialTable:
         return torch.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
 
     def eval_pdf(
-        self, mat: torch.Tensor, wo: torch.Tensor, wi: torch.Tensor, with_pdf: bool = True
+        self, mat: torch.Tensor, wo: torch.Tensor, wi: torch.Tensor, with_pdf: bool = True,
+        uv: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor | None]:
         """:meth:`eval` and (if ``with_pdf``) :meth:`pdf` of the same lanes, grouped once."""
         f = torch.zeros_like(wo)
         pdf = torch.zeros_like(wo[:, 0]) if with_pdf else None
-        for bsdf, idx, c in self._groups(mat):
+        for bsdf, idx, c in self._groups(mat, uv):
             if idx is None:
                 f = bsdf.eval(wo, wi, c).to(f.dtype).expand_as(wo)
                 if pdf is not None:
@@ -402,14 +445,16 @@ class MaterialTable:
         f = torch.nan_to_num(f, nan=0.0, posinf=0.0, neginf=0.0)
         return f, None if pdf is None else torch.nan_to_num(pdf, nan=0.0, posinf=0.0, neginf=0.0)
 
-    def sample(self, mat: torch.Tensor, wo: torch.Tensor, u_lobe: torch.Tensor, u: torch.Tensor) -> BSDFSample:
+    def sample(
+        self, mat: torch.Tensor, wo: torch.Tensor, u_lobe: torch.Tensor, u: torch.Tensor, uv: torch.Tensor | None = None
+    ) -> BSDFSample:
         """Sample ``wi`` per lane with the lane's material; invalid lanes have weight 0 and pdf 0."""
         n = wo.shape[0]
         wi, weight = torch.zeros_like(wo), torch.zeros_like(wo)
         pdf = torch.zeros_like(wo[:, 0])
         valid = torch.zeros(n, dtype=torch.bool, device=wo.device)
         delta = torch.zeros(n, dtype=torch.bool, device=wo.device)
-        for bsdf, idx, c in self._groups(mat):
+        for bsdf, idx, c in self._groups(mat, uv):
             if idx is None:
                 s = bsdf.sample(wo, u_lobe, u, c)
                 wi, weight, pdf = s.wi.to(wo.dtype), s.weight.to(wo.dtype).expand_as(wo), s.pdf.to(wo.dtype)

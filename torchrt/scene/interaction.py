@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import torch
 
 from torchrt.geometry.records import Hits
@@ -11,7 +13,7 @@ __all__ = ["surface_interaction"]
 
 
 def surface_interaction(
-    prims: ScenePrimitives, origins: torch.Tensor, directions: torch.Tensor, hits: Hits
+    prims: ScenePrimitives, origins: torch.Tensor, directions: torch.Tensor, hits: Hits, with_uv: bool = False
 ) -> SurfaceInteraction:
     """Positions, normals and shape ids at ``hits`` of the rays ``(origins, directions)``.
 
@@ -45,8 +47,24 @@ def surface_interaction(
         p_sph = c + r * n_sph
     else:
         p_sph = n_sph = zeros
+    uv = None
+    if with_uv:
+        uv = torch.zeros_like(origins[:, :2])
+        if num_tri:
+            bary = hits.uv.to(origins.dtype)
+            if prims.triangle_uv is not None and prims.triangle_has_uv is not None:
+                tuv = prims.triangle_uv.index_select(0, tid)
+                inter = (1 - b1 - b2) * tuv[:, 0] + b1 * tuv[:, 1] + b2 * tuv[:, 2]
+                bary = torch.where(prims.triangle_has_uv.index_select(0, tid)[:, None], inter, bary)
+            uv = torch.where(is_tri[:, None], bary, uv)
+        if num_sph:
+            # Mitsuba's sphere: phi from +x towards +y, theta from +z, about the centre.
+            phi = torch.atan2(n_sph[:, 1], n_sph[:, 0])
+            phi = torch.where(phi < 0, phi + 2 * math.pi, phi)
+            theta = torch.acos(n_sph[:, 2].clamp(-1.0, 1.0))
+            uv = torch.where(is_sph[:, None], torch.stack([phi / (2 * math.pi), theta / math.pi], 1), uv)
     p = torch.where(is_tri[:, None], p_tri, torch.where(is_sph[:, None], p_sph, zeros))
     n = torch.where(is_tri[:, None], n_tri, torch.where(is_sph[:, None], n_sph, zeros))
     ns = torch.where(is_tri[:, None], ns_tri, torch.where(is_sph[:, None], n_sph, zeros))
     shape = torch.where(valid, prims.prim_shape.index_select(0, prim) if prims.prim_shape.numel() else prim, -1)
-    return SurfaceInteraction(p, n, ns, shape, valid)
+    return SurfaceInteraction(p, n, ns, shape, valid, uv)

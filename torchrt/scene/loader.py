@@ -372,11 +372,12 @@ def _add_shape(
             raise _fail(src, f"{path}.radius", f"must be > 0, got {radius}")
         scene.add_sphere((m @ center)[:3], radius * float(s[0]), name=name, material=mat, emitter=emitter)
     else:
-        normals = None
+        normals, uv = None, None
         if kind in MESH_TYPES:
             v, f, normals = _mesh_file(d, src, path, base)
         elif kind == "rectangle":
             v, f = _rectangle()
+            uv = (v[:, :2] + 1) / 2  # Mitsuba's rectangle: uv = (local xy + 1) / 2
         elif kind == "cube":
             v, f = _cube()
         else:
@@ -384,7 +385,7 @@ def _add_shape(
         v = v @ m[:3, :3].T + m[:3, 3]
         if normals is not None:
             normals = normals @ torch.linalg.inv(m[:3, :3])  # inverse transpose, applied to row vectors
-        scene.add_mesh(v, f, normals, name=name, material=mat, emitter=emitter)
+        scene.add_mesh(v, f, normals, name=name, material=mat, emitter=emitter, uv=uv)
 
 
 def load_scene(

@@ -19,6 +19,9 @@ class SurfaceInteraction:
         ns: (N,3) unit shading normals (interpolated vertex normals where the mesh has them, else ``n``).
         shape_id: (N,) int64 index of the shape hit, -1 on a miss.
         valid: (N,) bool, the ray hit something.
+        uv: (N,2) surface coordinates, Mitsuba 3's: a mesh's interpolated vertex uv (its
+            barycentrics where it has none), a sphere's ``(phi / 2 pi, theta / pi)`` about its
+            centre; None where the caller did not ask for them.
     """
 
     p: torch.Tensor
@@ -26,6 +29,7 @@ class SurfaceInteraction:
     ns: torch.Tensor
     shape_id: torch.Tensor
     valid: torch.Tensor
+    uv: torch.Tensor | None = None
 
 
 @dataclass(frozen=True)
@@ -39,6 +43,8 @@ class ScenePrimitives:
         sphere_center: (S,3) centres of spheres ``T..T+S-1``.
         sphere_radius: (S,) their radii.
         prim_shape: (T+S,) int64 shape id of every primitive.
+        triangle_uv: (T,3,2) vertex uv coordinates (zeros where the mesh has none), or None.
+        triangle_has_uv: (T,) bool, the mesh has uv coordinates, or None.
     """
 
     triangles: torch.Tensor
@@ -47,6 +53,8 @@ class ScenePrimitives:
     sphere_center: torch.Tensor
     sphere_radius: torch.Tensor
     prim_shape: torch.Tensor
+    triangle_uv: torch.Tensor | None = None
+    triangle_has_uv: torch.Tensor | None = None
 
     @property
     def num_triangles(self) -> int:
@@ -66,6 +74,7 @@ class Shape:
         normals: (V,3) unit vertex normals, or None (face normals are used then).
         center: (3,) sphere centre, or None for a mesh.
         radius: sphere radius (0 for a mesh).
+        uv: (V,2) per-vertex surface coordinates, or None.
     """
 
     kind: str
@@ -75,3 +84,4 @@ class Shape:
     normals: torch.Tensor | None = None
     center: torch.Tensor | None = None
     radius: float = 0.0
+    uv: torch.Tensor | None = None

@@ -107,6 +107,7 @@ class Scene:
         name: str | None = None,
         material: Any = None,
         emitter: Any = None,
+        uv: torch.Tensor | Any | None = None,
     ) -> int:
         """Add a triangle mesh; returns its shape id.
 
@@ -114,6 +115,8 @@ class Scene:
             vertices: (V,3) finite positions (tensor or array-like).
             faces: (F,3) integer vertex indices in ``[0, V)``.
             normals: optional (V,3) per-vertex shading normals.
+            uv: optional (V,2) per-vertex surface coordinates (textures); without them a hit's
+                uv is its barycentric coordinates, as in Mitsuba 3.
             name: label used in error messages and ``info``.
             material: a :class:`~torchrt.scene.specs.MaterialSpec` (None: the default grey).
             emitter: an area :class:`~torchrt.scene.specs.EmitterSpec` or None.
@@ -139,7 +142,12 @@ class Scene:
             if nrm.shape != v.shape:
                 raise SceneError(f"{label}: normals must match vertices {list(v.shape)}, got {list(nrm.shape)}")
             nrm = torch.nn.functional.normalize(nrm, dim=1)
-        self._shapes.append(Shape("mesh", label, vertices=v, faces=f, normals=nrm))
+        tex = None
+        if uv is not None:
+            tex = self._as_float(uv, f"{label}: uv", width=2)
+            if tex.shape[0] != v.shape[0]:
+                raise SceneError(f"{label}: uv must have shape [{v.shape[0]}, 2], got {list(tex.shape)}")
+        self._shapes.append(Shape("mesh", label, vertices=v, faces=f, normals=nrm, uv=tex))
         return self._added(material, emitter)
 
     def _added(self, material: Any, emitter: Any) -> int:
@@ -186,8 +194,9 @@ class Scene:
         """The flattened triangles and spheres (building the scene if needed)."""
         self._ready()
         return ScenePrimitives(
-            self._tri, self._tri_normals, self._tri_has_normals, self._sph_c, self._sph_r, self._prim_shape
-        )
+            self._tri, self._tri_normals, self._tri_has_normals, self._sph_c, self._sph_r, self._prim_shape,
+            self._tri_uv, self._tri_has_uv,
+        )  # fmt: skip
 
     def add_trimesh(self, mesh: Any, name: str | None = None, smooth: bool = True) -> int:
         """Add a ``trimesh.Trimesh`` (or load a mesh file through trimesh); returns its shape id.
@@ -242,13 +251,13 @@ class Scene:
         self._shapes.append(Shape("sphere", label, center=c, radius=r))
         return self._added(material, emitter)
 
-    def _as_float(self, x: Any, what: str) -> torch.Tensor:
+    def _as_float(self, x: Any, what: str, width: int = 3) -> torch.Tensor:
         t = torch.as_tensor(x)
         if not (t.is_floating_point() or t.dtype in (torch.int32, torch.int64)):
             raise SceneError(f"{what} must be a float tensor, got {t.dtype}")
         t = t.to(device=self.device, dtype=self.dtype)
-        if t.ndim != 2 or t.shape[1] != 3:
-            raise SceneError(f"{what} must have shape [N, 3], got {list(t.shape)}")
+        if t.ndim != 2 or t.shape[1] != width:
+            raise SceneError(f"{what} must have shape [N, {width}], got {list(t.shape)}")
         try:
             check_finite(t, what)
         except ValueError as exc:
@@ -260,7 +269,7 @@ class Scene:
         import time
 
         start = time.perf_counter()
-        tris, tri_shape, tri_normals, has_n = [], [], [], []
+        tris, tri_shape, tri_normals, has_n, tri_uv, has_uv = [], [], [], [], [], []
         for sid, s in enumerate(self._shapes):
             if s.kind == "mesh":
                 assert s.vertices is not None and s.faces is not None
@@ -269,11 +278,15 @@ class Scene:
                 nv = s.normals[s.faces] if s.normals is not None else torch.zeros_like(tris[-1])
                 tri_normals.append(nv)
                 has_n.append(torch.full((s.faces.shape[0],), s.normals is not None, device=self.device))
+                tri_uv.append(s.uv[s.faces] if s.uv is not None else torch.zeros_like(tris[-1][:, :, :2]))
+                has_uv.append(torch.full((s.faces.shape[0],), s.uv is not None, device=self.device))
         spheres = [(sid, s) for sid, s in enumerate(self._shapes) if s.kind == "sphere"]
         kw = {"device": self.device, "dtype": self.dtype}
         self._tri = torch.cat(tris) if tris else torch.zeros((0, 3, 3), **kw)
         self._tri_normals = torch.cat(tri_normals) if tris else torch.zeros((0, 3, 3), **kw)
         self._tri_has_normals = torch.cat(has_n) if tris else torch.zeros(0, dtype=torch.bool, device=self.device)
+        self._tri_uv = torch.cat(tri_uv) if tris else torch.zeros((0, 3, 2), **kw)
+        self._tri_has_uv = torch.cat(has_uv) if tris else torch.zeros(0, dtype=torch.bool, device=self.device)
         sph_c = torch.stack([s.center for _, s in spheres]) if spheres else torch.zeros((0, 3), **kw)
         sph_r = torch.tensor([s.radius for _, s in spheres], **kw)
         self._sph_c, self._sph_r = sph_c, sph_r
@@ -527,9 +540,11 @@ class Scene:
         _, prim, _ = traverse(data, o, d, t_min_t, t_max_t, any_hit=True, compile=compile)
         return prim >= 0
 
-    def interaction(self, origins: torch.Tensor, directions: torch.Tensor, hits: Hits) -> SurfaceInteraction:
-        """Positions, normals and shape ids at ``hits`` of the rays ``(origins, directions)``."""
-        return surface_interaction(self.primitives(), origins, directions, hits)
+    def interaction(
+        self, origins: torch.Tensor, directions: torch.Tensor, hits: Hits, with_uv: bool = False
+    ) -> SurfaceInteraction:
+        """Positions, normals and shape ids at ``hits`` of the rays ``(origins, directions)`` (and uv if asked)."""
+        return surface_interaction(self.primitives(), origins, directions, hits, with_uv)
 
     def bounds(self) -> tuple[torch.Tensor, torch.Tensor]:
         """World-space bounding box ``(lo, hi)`` of the scene, each (3,)."""

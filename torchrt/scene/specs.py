@@ -15,7 +15,9 @@ import torch
 
 from torchrt.scene.ior import IOR
 
-__all__ = ["IOR", "METALS", "EmitterSpec", "MaterialSpec", "SpecError", "parse_emitter", "parse_material"]
+__all__ = [
+    "IOR", "METALS", "EmitterSpec", "MaterialSpec", "SpecError", "TextureSpec", "parse_emitter", "parse_material",
+]  # fmt: skip
 
 
 class SpecError(ValueError):
@@ -54,6 +56,61 @@ class EmitterSpec:
 
     type: str
     params: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class TextureSpec:
+    """A spatially varying colour: ``checkerboard`` (Mitsuba 3's), evaluated at a hit's uv.
+
+    Attributes:
+        type: ``"checkerboard"``.
+        params: ``color0`` (0.4) and ``color1`` (0.2) as (3,) tensors; ``to_uv`` a (3,3) float64
+            affine map of uv (identity).
+    """
+
+    type: str
+    params: dict[str, Any] = field(default_factory=dict)
+
+    def mean(self) -> torch.Tensor:
+        """(3,) the texture's average colour (the material's preview albedo)."""
+        return 0.5 * (self.params["color0"] + self.params["color1"])
+
+
+def _to_uv(x: Any, what: str) -> torch.Tensor:
+    """A 2D affine map of uv: ``{"scale": s | [sx, sy]}`` and/or ``{"offset": [dx, dy]}`` as a list, or a 3x3 matrix."""
+    m = torch.eye(3, dtype=torch.float64)
+    if x is None:
+        return m
+    if isinstance(x, list) and len(x) == 3 and all(isinstance(r, list) and len(r) == 3 for r in x):
+        return torch.tensor([[_number(v, what) for v in r] for r in x], dtype=torch.float64)
+    steps = x if isinstance(x, list) else [x]
+    for step in steps:
+        if not isinstance(step, dict) or len(step) != 1 or next(iter(step)) not in ("scale", "offset"):
+            raise SpecError(f"{what}: expected a 3x3 matrix or a list of {{'scale': ...}} / {{'offset': [du, dv]}}")
+        (kind, v), = step.items()
+        t = torch.eye(3, dtype=torch.float64)
+        if kind == "scale":
+            pair = [v, v] if isinstance(v, int | float) else v
+            if not isinstance(pair, list) or len(pair) != 2:
+                raise SpecError(f"{what}.scale: expected a number or [su, sv], got {v!r}")
+            t[0, 0], t[1, 1] = _number(pair[0], f"{what}.scale"), _number(pair[1], f"{what}.scale")
+        else:
+            if not isinstance(v, list) or len(v) != 2:
+                raise SpecError(f"{what}.offset: expected [du, dv], got {v!r}")
+            t[0, 2], t[1, 2] = _number(v[0], f"{what}.offset"), _number(v[1], f"{what}.offset")
+        m = t @ m
+    return m
+
+
+def _texture(d: dict[str, Any], what: str) -> TextureSpec:
+    if d.get("type") != "checkerboard":
+        raise SpecError(f"{what}.type: unknown texture {d.get('type')!r}; known: checkerboard")
+    _check_keys(d, {"color0", "color1", "to_uv"}, what)
+    return TextureSpec("checkerboard", {
+        "color0": _color(d.get("color0", 0.4), f"{what}.color0"),
+        "color1": _color(d.get("color1", 0.2), f"{what}.color1"),
+        "to_uv": _to_uv(d.get("to_uv"), f"{what}.to_uv"),
+    })  # fmt: skip
 
 
 def _color(x: Any, what: str) -> torch.Tensor:
@@ -160,6 +217,12 @@ def _plastic(d: dict[str, Any], what: str, rough: bool) -> MaterialSpec:
 
 def _diffuse(d: dict[str, Any], what: str) -> MaterialSpec:
     _check_keys(d, {"reflectance"}, what)
+    if isinstance(d.get("reflectance"), dict):
+        tex = _texture(d["reflectance"], f"{what}.reflectance")
+        for key in ("color0", "color1"):
+            if bool((tex.params[key] > 1).any()):
+                raise SpecError(f"{what}.reflectance.{key}: must be <= 1 (energy conservation)")
+        return MaterialSpec("diffuse", {"reflectance": tex}, tex.mean())
     r = _color(d.get("reflectance", 0.5), f"{what}.reflectance")
     if bool((r > 1).any()):
         raise SpecError(f"{what}.reflectance: must be <= 1 (energy conservation), got {r.tolist()}")

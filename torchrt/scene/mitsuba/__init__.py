@@ -34,7 +34,9 @@ what is supported there):
   ``center``, ``radius``, ``to_world``, a nested or referenced ``<bsdf>`` and a nested
   ``<emitter type="area">``;
 - ``<bsdf type="diffuse|twosided|conductor|roughconductor|dielectric|roughdielectric|plastic|
-  roughplastic">``;
+  roughplastic">`` (rough ones with ``distribution`` and ``sample_visible``), a diffuse BSDF's
+  ``reflectance`` also as a nested ``<texture type="checkerboard">`` (``color0``, ``color1``,
+  ``to_uv``);
 - ``<emitter type="point|spot|directional|constant|envmap">`` at the top level, ``area`` inside shapes;
 - values ``float``, ``integer``, ``boolean``, ``string``, ``rgb``, scalar ``spectrum``,
   ``point``, ``vector`` and ``transform`` (``lookat``, ``matrix``, ``translate``, ``rotate``,

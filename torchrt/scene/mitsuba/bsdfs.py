@@ -14,8 +14,9 @@ from typing import Any
 
 from torchrt.scene.mitsuba.context import Context
 from torchrt.scene.mitsuba.parse import Node
-from torchrt.scene.mitsuba.tables import BSDF_DEFAULTS, BSDF_IGNORED, BSDF_PROPS, BSDFS
+from torchrt.scene.mitsuba.tables import BSDF_DEFAULTS, BSDF_IGNORED, BSDF_PROPS, BSDFS, TEXTURE_PROPS, TEXTURES
 from torchrt.scene.mitsuba.values import collect, convert_props
+from torchrt.scene.transforms import TransformError, parse_transform
 
 __all__ = ["bsdf", "material_name"]
 
@@ -24,10 +25,18 @@ def bsdf(ctx: Context, node: Node) -> dict[str, Any]:
     """The native material dict of a ``<bsdf>`` (registered under its id, if it has one)."""
     ctx.check_attrs(node, ("type", "id", "name"))
     kind = ctx.plugin_type(node, BSDFS)
-    props, objects = collect(ctx, node, ("bsdf", "ref") if kind == "twosided" else ())
+    nested = ("bsdf", "ref") if kind == "twosided" else (("texture",) if kind == "diffuse" else ())
+    props, objects = collect(ctx, node, nested)
     out: dict[str, Any] = {"type": kind}
     out.update(copy.deepcopy(BSDF_DEFAULTS.get(kind, {})))
     out.update(convert_props(ctx, node, props, BSDF_PROPS[kind], BSDF_IGNORED.get(kind, ())))
+    for tex in (o for o in objects if o.tag == "texture"):
+        name = ctx.attr(tex, "name")
+        if name != "reflectance":
+            raise ctx.error(tex, f"a texture on '{name}' is not supported; supported: reflectance")
+        if name in props:
+            raise ctx.error(tex, f"'{name}' is given twice (a value and a texture)")
+        out[name] = texture(ctx, tex)
     if kind == "twosided":
         if len(objects) != 1:
             raise ctx.error(
@@ -45,6 +54,28 @@ def bsdf(ctx: Context, node: Node) -> dict[str, Any]:
     if "alpha" in out and out["alpha"] < 0:
         raise ctx.error(props["alpha"].node, "alpha must be >= 0")
     ctx.register(node, out)
+    return out
+
+
+def texture(ctx: Context, node: Node) -> dict[str, Any]:
+    """The native texture dict of a nested ``<texture type="checkerboard">`` (``color0``, ``color1``, ``to_uv``).
+
+    ``to_uv`` keeps the upper-left 3x3 of the 4x4 transform, as Mitsuba 3 does.
+    """
+    ctx.check_attrs(node, ("type", "id", "name"))
+    ctx.plugin_type(node, TEXTURES)
+    props, _ = collect(ctx, node)
+    values = convert_props(ctx, node, props, TEXTURE_PROPS)
+    out: dict[str, Any] = {"type": "checkerboard"}
+    for key in ("color0", "color1"):
+        if key in values:
+            out[key] = values[key]
+    if "to_uv" in values:
+        try:
+            m = parse_transform(values["to_uv"])
+        except TransformError as exc:
+            raise ctx.error(props["to_uv"].node, str(exc)) from None
+        out["to_uv"] = m[:3, :3].tolist()
     return out
 
 

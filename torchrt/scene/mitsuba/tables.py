@@ -108,6 +108,9 @@ BSDF_PROPS: dict[str, Spec] = {
     "plastic": _PLASTIC,
     "roughplastic": {**_PLASTIC, **_ROUGH},
 }
+#: Textures (nested in a BSDF) and their properties.
+TEXTURES = ("checkerboard",)
+TEXTURE_PROPS: Spec = {"color0": "color", "color1": "color", "to_uv": "transform"}
 BSDF_IGNORED: dict[str, tuple[str, ...]] = {
     "plastic": ("nonlinear",),
     "roughplastic": ("nonlinear",),

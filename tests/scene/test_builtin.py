@@ -27,5 +27,19 @@ def test_builtin_set_and_errors():
     torch.testing.assert_close(scene.bounds()[0], again.bounds()[0])  # deterministic
     with pytest.raises(SceneError, match=r"count must be in 1\.\.100000"):
         load_builtin("many_lights", count=0)
-    with pytest.raises(SceneError, match="not a built-in scene; built-in: animated_room, ao_bunny"):
+    with pytest.raises(SceneError, match="not a built-in scene; built-in: animated_room, animated_textured, ao_bunny"):
         load_builtin("nope")
+
+
+def test_animated_textured_scene_has_varying_albedo_and_motion():
+    import torchrt
+
+    a = load_builtin("animated_textured", frame=3, resolution=(40, 30))
+    b = load_builtin("animated_textured", frame=4, resolution=(40, 30))
+    assert a.frames == 32
+    out = torchrt.render(a, spp=2, max_depth=3)
+    floor = out["mesh_id"][0, 0] == 0
+    values = out["albedo"][0, 0][floor]
+    assert float(values.max() - values.min()) > 0.4  # the checkerboard, not one colour
+    assert float(out["motion"].abs().max()) > 0.1  # the camera moves between frames
+    assert not torch.equal(a.camera.world_from_camera, b.camera.world_from_camera)

@@ -133,6 +133,12 @@ SCENES = {
         4,
         "checkerboard-textured diffuse rectangle and sphere (to_uv scales), area light and constant sky",
     ),
+    "bitmap": ValidationScene(
+        ROOT / "scenes" / "validation" / "bitmap.xml",
+        {},
+        3,
+        "an 8-bit PNG on diffuse reflectance: bilinear on a rectangle, nearest and mirror-wrapped on a sphere",
+    ),
 }
 
 

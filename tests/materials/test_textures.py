@@ -28,7 +28,8 @@ def test_pattern_defaults_and_to_uv():
 
 
 @pytest.mark.parametrize(("bad", "message"), [
-    ({"type": "bitmap"}, "unknown texture 'bitmap'; known: checkerboard"),
+    ({"type": "wood"}, "unknown texture 'wood'; known: bitmap, checkerboard"),
+    ({"type": "bitmap"}, "bitmap texture needs a filename"),
     ({"type": "checkerboard", "colour0": 1}, "unknown key"),
     ({"type": "checkerboard", "color0": 2}, "must be <= 1"),
     ({"type": "checkerboard", "to_uv": [{"rotate": 3}]}, "to_uv: expected a 3x3 matrix"),
@@ -73,3 +74,50 @@ def test_textured_albedo_and_render():
         inside = (albedo - value).abs() < 1e-6
         assert float(out["color"][0, 0][inside].mean()) == pytest.approx(value, rel=0.05)
     assert math.isfinite(float(out["color"].sum()))
+
+
+def _bitmap_texture(tmp_path, pixels, **options):
+    import numpy as np
+    from PIL import Image
+
+    path = tmp_path / "tex.png"
+    Image.fromarray(np.asarray(pixels, dtype=np.uint8)).save(path)
+    desc = {"shapes": [{"type": "rectangle", "material": {"type": "diffuse", "reflectance": {
+        "type": "bitmap", "filename": "tex.png", **options}}}]}  # fmt: skip
+    scene_file = tmp_path / "scene.json"
+    import json
+
+    scene_file.write_text(json.dumps(desc))
+    return torchrt.load_scene(scene_file).materials[0].params["reflectance"]
+
+
+def test_bitmap_srgb_decoding_filtering_and_wrapping(tmp_path):
+    from torchrt.io.images import srgb_to_linear
+
+    # a 2x2 image, rows top to bottom: (0, 255) / (128, 64) in every channel
+    pixels = [[[0] * 3, [255] * 3], [[128] * 3, [64] * 3]]
+    tex = _bitmap_texture(tmp_path, pixels)
+    lin = srgb_to_linear(torch.tensor([0.0, 1.0, 128 / 255, 64 / 255]))
+    # texel centres: u along columns, v down the rows from the top
+    centres = torch.tensor([[0.25, 0.25], [0.75, 0.25], [0.25, 0.75], [0.75, 0.75]])
+    torch.testing.assert_close(eval_texture(tex, centres)[:, 0], lin)
+    # bilinear: the middle of the image averages the four texels; u = 0 wraps (repeat) to the right column
+    torch.testing.assert_close(eval_texture(tex, torch.tensor([[0.5, 0.5]]))[0, 0], lin.mean())
+    torch.testing.assert_close(eval_texture(tex, torch.tensor([[0.0, 0.25]]))[0, 0], (lin[0] + lin[1]) / 2)
+    raw = _bitmap_texture(tmp_path, pixels, raw=True, filter_type="nearest", wrap_mode="clamp")
+    torch.testing.assert_close(eval_texture(raw, torch.tensor([[0.6, 0.1], [1.7, -3.0]]))[:, 0],
+                               torch.tensor([1.0, 1.0]))  # fmt: skip
+    mirror = _bitmap_texture(tmp_path, pixels, filter_type="nearest", wrap_mode="mirror")
+    # u in [1, 1.5) mirrors back onto the right column, [1.5, 2) onto the left one
+    torch.testing.assert_close(eval_texture(mirror, torch.tensor([[1.2, 0.25], [1.8, 0.25]]))[:, 0],
+                               torch.tensor([1.0, 0.0]))  # fmt: skip
+
+
+def test_bitmap_errors_name_the_file_and_key(tmp_path):
+    desc = {"shapes": [{"type": "rectangle", "material": {"type": "diffuse", "reflectance": {
+        "type": "bitmap", "filename": "missing.png"}}}]}  # fmt: skip
+    with pytest.raises(torchrt.SceneError, match=r"shapes\[0\]\.material\.reflectance\.filename: .*missing\.png"):
+        torchrt.load_scene(desc)
+    bad = {"type": "bitmap", "filename": "x.png", "wrap_mode": "tile"}
+    with pytest.raises(SpecError, match="wrap_mode: 'tile' is not one of repeat, mirror, clamp"):
+        parse_material({"type": "diffuse", "reflectance": bad}, "m")

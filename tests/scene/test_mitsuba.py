@@ -482,12 +482,13 @@ def test_texture_inside_bsdf(tmp_path):
     path = write(
         tmp_path,
         """<bsdf type="diffuse" id="wood">
-    <texture type="bitmap" name="reflectance">
-        <string name="filename" value="wood.png"/>
+    <texture type="mesh_attribute" name="reflectance">
+        <string name="name" value="vertex_color"/>
     </texture>
 </bsdf>""",
     )
-    raises_at(path, "<texture", r'<texture type="bitmap" name="reflectance">', "supported: checkerboard")
+    where = r'<texture type="mesh_attribute" name="reflectance">'
+    raises_at(path, "<texture", where, "supported: bitmap, checkerboard")
 
 
 def test_medium_inside_shape(tmp_path):

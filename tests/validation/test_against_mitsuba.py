@@ -32,6 +32,7 @@ SCENES = {
     "spot_directional": (ROOT / "scenes" / "validation" / "spot_directional.xml", {}),
     "orthographic": (ROOT / "scenes" / "validation" / "orthographic.xml", {}),
     "checkerboard": (ROOT / "scenes" / "validation" / "checkerboard.xml", {}),
+    "bitmap": (ROOT / "scenes" / "validation" / "bitmap.xml", {}),
 }
 
 
@@ -52,7 +53,17 @@ def compare(name: str, spp: int, seed: int = 0) -> tuple[object, torch.Tensor, t
     return result, out["color"].mean((0, 2, 3)), ref["color"].mean((0, 2, 3))
 
 
-@pytest.mark.parametrize("name", list(SCENES))
+#: Scenes whose 64-spp comparison is not decisive: the bitmap scene passes 98.4-99.0% of pixels at
+#: 64 spp over three seeds, 99.6% at 1,024 spp (the slow test below). Not a bias: torchrt's power
+#: light selection gives most samples to the constant sky (its power counts the scene's bounding
+#: sphere) and few to the small area light, so floor pixels have about 3.5x the per-sample
+#: variance of Mitsuba's uniform choice, and at 64 spp some pixels miss the light's samples. The
+#: worst pixel (shared with the checkerboard scene) agrees at 2,048 spp: 0.538 +- 0.014 against
+#: Mitsuba's 0.553.
+SLOW_ONLY = {"bitmap"}
+
+
+@pytest.mark.parametrize("name", [n for n in SCENES if n not in SLOW_ONLY])
 def test_torchrt_agrees_with_mitsuba_per_pixel(name: str) -> None:
     result, ours, theirs = compare(name, spp=64)
     assert result.passed(0.99), result.summary()

@@ -21,7 +21,7 @@ from torchrt.camera.orthographic import OrthographicCamera
 from torchrt.camera.perspective import PerspectiveCamera
 from torchrt.sampling.samplers import MITSUBA_SAMPLERS
 from torchrt.scene.scene import Scene, SceneError
-from torchrt.scene.specs import EmitterSpec, MaterialSpec, SpecError, parse_emitter, parse_material
+from torchrt.scene.specs import EmitterSpec, MaterialSpec, SpecError, TextureSpec, parse_emitter, parse_material
 from torchrt.scene.transforms import TransformError, interpolate_transform, parse_transform
 
 __all__ = ["INTEGRATOR_NAMES", "SAMPLER_NAMES", "SHAPE_TYPES", "check_device", "load_scene"]
@@ -305,16 +305,46 @@ def _mesh_file(
     return v, torch.as_tensor(mesh.faces.copy()), normals
 
 
-def _material(x: Any, materials: dict[str, MaterialSpec], src: str, path: str) -> MaterialSpec:
+def _material(x: Any, materials: dict[str, MaterialSpec], src: str, path: str, base: Path) -> MaterialSpec:
     if isinstance(x, str):
         if x not in materials:
             known = ", ".join(sorted(materials)) or "none defined"
             raise _fail(src, path, f"unknown material name {x!r}; defined materials: {known}")
         return materials[x]
     try:
-        return parse_material(x, path)
+        spec = parse_material(x, path)
     except SpecError as exc:
         raise SceneError(f"{src}: {exc}") from None
+    _load_bitmaps(spec, src, path, base)
+    return spec
+
+
+def _load_bitmaps(spec: MaterialSpec, src: str, path: str, base: Path) -> None:
+    """Read the pixels of a material's bitmap textures (file relative to the scene's folder).
+
+    8-bit images are sRGB-decoded unless the texture is ``raw``, as Mitsuba 3 does; reflectances
+    must lie in [0, 1].
+    """
+    from torchrt.io.images import read_image, srgb_to_linear
+
+    inner = spec.params.get("bsdf") if spec.type == "twosided" else None
+    if isinstance(inner, MaterialSpec):
+        _load_bitmaps(inner, src, f"{path}.bsdf", base)
+    for name, tex in spec.params.items():
+        if not isinstance(tex, TextureSpec) or tex.type != "bitmap" or "data" in tex.params:
+            continue
+        file = Path(tex.params["filename"])
+        file = file if file.is_absolute() else base / file
+        where = f"{path}.{name}.filename"
+        try:
+            pixels, eight_bit = read_image(file)
+        except (FileNotFoundError, ValueError, ImportError) as exc:
+            raise _fail(src, where, str(exc)) from None
+        if eight_bit and not tex.params["raw"]:
+            pixels = srgb_to_linear(pixels)
+        if not bool(torch.isfinite(pixels).all()) or float(pixels.min()) < 0 or float(pixels.max()) > 1:
+            raise _fail(src, where, f"{file}: a reflectance texture's values must lie in [0, 1]")
+        tex.params["filename"], tex.params["data"] = str(file), pixels
 
 
 def _add_shape(
@@ -351,7 +381,7 @@ def _add_shape(
         m = now @ m
     scene.prev_from_current.append(prev_from_current)
     default = DEFAULT_EMITTER_MATERIAL if "emitter" in d else DEFAULT_MATERIAL
-    mat = _material(d.get("material", default), materials, src, f"{path}.material")
+    mat = _material(d.get("material", default), materials, src, f"{path}.material", base)
     emitter = None
     if "emitter" in d:
         try:
@@ -445,7 +475,7 @@ def load_scene(
     if not isinstance(table, dict):
         raise _fail(src, "materials", "expected a table of named materials")
     for name, m in table.items():
-        materials[name] = _material(m, materials, src, f"materials.{name}")
+        materials[name] = _material(m, materials, src, f"materials.{name}", base)
     shapes = desc.get("shapes", [])
     if not isinstance(shapes, list):
         raise _fail(src, "shapes", "expected a list of shapes")

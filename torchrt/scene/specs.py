@@ -60,19 +60,23 @@ class EmitterSpec:
 
 @dataclass(frozen=True)
 class TextureSpec:
-    """A spatially varying colour: ``checkerboard`` (Mitsuba 3's), evaluated at a hit's uv.
+    """A spatially varying colour, Mitsuba 3's ``checkerboard`` or ``bitmap``, evaluated at a hit's uv.
 
     Attributes:
-        type: ``"checkerboard"``.
-        params: ``color0`` (0.4) and ``color1`` (0.2) as (3,) tensors; ``to_uv`` a (3,3) float64
-            affine map of uv (identity).
+        type: ``"checkerboard"`` or ``"bitmap"``.
+        params: ``to_uv`` a (3,3) float64 affine map of uv (identity); ``checkerboard``: ``color0``
+            (0.4) and ``color1`` (0.2) as (3,) tensors; ``bitmap``: ``filename``, ``raw``,
+            ``filter_type``, ``wrap_mode``, and ``data``, the (H,W,3) linear pixels once loaded.
     """
 
     type: str
     params: dict[str, Any] = field(default_factory=dict)
 
     def mean(self) -> torch.Tensor:
-        """(3,) the texture's average colour (the material's preview albedo)."""
+        """(3,) the texture's average colour (the material's preview albedo; grey for a bitmap not yet read)."""
+        if self.type == "bitmap":
+            data = self.params.get("data")
+            return data.reshape(-1, 3).mean(0).float() if data is not None else torch.full((3,), 0.5)
         return 0.5 * (self.params["color0"] + self.params["color1"])
 
 
@@ -102,9 +106,35 @@ def _to_uv(x: Any, what: str) -> torch.Tensor:
     return m
 
 
+TEXTURE_TYPES = ("bitmap", "checkerboard")
+#: ``bitmap``'s options with Mitsuba 3's defaults first.
+FILTER_TYPES = ("bilinear", "nearest")
+WRAP_MODES = ("repeat", "mirror", "clamp")
+
+
+def _bitmap(d: dict[str, Any], what: str) -> TextureSpec:
+    """Mitsuba 3's ``bitmap``: ``filename`` (read when the scene loads), ``raw``, ``filter_type``, ``wrap_mode``."""
+    _check_keys(d, {"filename", "raw", "filter_type", "wrap_mode", "to_uv"}, what)
+    if not isinstance(d.get("filename"), str):
+        raise SpecError(f"{what}.filename: a bitmap texture needs a filename (PNG, JPEG or EXR)")
+    raw = d.get("raw", False)
+    if not isinstance(raw, bool):
+        raise SpecError(f"{what}.raw: expected true or false, got {raw!r}")
+    options = {}
+    for key, allowed in (("filter_type", FILTER_TYPES), ("wrap_mode", WRAP_MODES)):
+        value = d.get(key, allowed[0])
+        if value not in allowed:
+            raise SpecError(f"{what}.{key}: {value!r} is not one of {', '.join(allowed)}")
+        options[key] = value
+    return TextureSpec("bitmap", {"filename": d["filename"], "raw": raw, **options,
+                                  "to_uv": _to_uv(d.get("to_uv"), f"{what}.to_uv")})  # fmt: skip
+
+
 def _texture(d: dict[str, Any], what: str) -> TextureSpec:
-    if d.get("type") != "checkerboard":
-        raise SpecError(f"{what}.type: unknown texture {d.get('type')!r}; known: checkerboard")
+    if d.get("type") not in TEXTURE_TYPES:
+        raise SpecError(f"{what}.type: unknown texture {d.get('type')!r}; known: {', '.join(TEXTURE_TYPES)}")
+    if d["type"] == "bitmap":
+        return _bitmap(d, what)
     _check_keys(d, {"color0", "color1", "to_uv"}, what)
     return TextureSpec("checkerboard", {
         "color0": _color(d.get("color0", 0.4), f"{what}.color0"),
@@ -219,7 +249,7 @@ def _diffuse(d: dict[str, Any], what: str) -> MaterialSpec:
     _check_keys(d, {"reflectance"}, what)
     if isinstance(d.get("reflectance"), dict):
         tex = _texture(d["reflectance"], f"{what}.reflectance")
-        for key in ("color0", "color1"):
+        for key in ("color0", "color1") if tex.type == "checkerboard" else ():
             if bool((tex.params[key] > 1).any()):
                 raise SpecError(f"{what}.reflectance.{key}: must be <= 1 (energy conservation)")
         return MaterialSpec("diffuse", {"reflectance": tex}, tex.mean())

@@ -36,7 +36,8 @@ what is supported there):
 - ``<bsdf type="diffuse|twosided|conductor|roughconductor|dielectric|roughdielectric|plastic|
   roughplastic">`` (rough ones with ``distribution`` and ``sample_visible``), a diffuse BSDF's
   ``reflectance`` also as a nested ``<texture type="checkerboard">`` (``color0``, ``color1``,
-  ``to_uv``);
+  ``to_uv``) or ``<texture type="bitmap">`` (``filename``, ``raw``, ``filter_type``,
+  ``wrap_mode``, ``to_uv``);
 - ``<emitter type="point|spot|directional|constant|envmap">`` at the top level, ``area`` inside shapes;
 - values ``float``, ``integer``, ``boolean``, ``string``, ``rgb``, scalar ``spectrum``,
   ``point``, ``vector`` and ``transform`` (``lookat``, ``matrix``, ``translate``, ``rotate``,

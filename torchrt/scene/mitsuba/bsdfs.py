@@ -58,18 +58,18 @@ def bsdf(ctx: Context, node: Node) -> dict[str, Any]:
 
 
 def texture(ctx: Context, node: Node) -> dict[str, Any]:
-    """The native texture dict of a nested ``<texture type="checkerboard">`` (``color0``, ``color1``, ``to_uv``).
+    """The native texture dict of a nested ``<texture type="checkerboard|bitmap">``.
 
     ``to_uv`` keeps the upper-left 3x3 of the 4x4 transform, as Mitsuba 3 does.
     """
     ctx.check_attrs(node, ("type", "id", "name"))
-    ctx.plugin_type(node, TEXTURES)
+    kind = ctx.plugin_type(node, TEXTURES)
     props, _ = collect(ctx, node)
-    values = convert_props(ctx, node, props, TEXTURE_PROPS)
-    out: dict[str, Any] = {"type": "checkerboard"}
-    for key in ("color0", "color1"):
-        if key in values:
-            out[key] = values[key]
+    values = convert_props(ctx, node, props, TEXTURE_PROPS[kind])
+    out: dict[str, Any] = {"type": kind}
+    for key, value in values.items():
+        if key != "to_uv":
+            out[key] = value
     if "to_uv" in values:
         try:
             m = parse_transform(values["to_uv"])

@@ -109,8 +109,11 @@ BSDF_PROPS: dict[str, Spec] = {
     "roughplastic": {**_PLASTIC, **_ROUGH},
 }
 #: Textures (nested in a BSDF) and their properties.
-TEXTURES = ("checkerboard",)
-TEXTURE_PROPS: Spec = {"color0": "color", "color1": "color", "to_uv": "transform"}
+TEXTURES = ("bitmap", "checkerboard")
+TEXTURE_PROPS: dict[str, Spec] = {
+    "checkerboard": {"color0": "color", "color1": "color", "to_uv": "transform"},
+    "bitmap": {"filename": "filename", "raw": "bool", "filter_type": "str", "wrap_mode": "str", "to_uv": "transform"},
+}
 BSDF_IGNORED: dict[str, tuple[str, ...]] = {
     "plastic": ("nonlinear",),
     "roughplastic": ("nonlinear",),

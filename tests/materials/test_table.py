@@ -57,3 +57,27 @@ def test_single_kind_batch_is_shaded_in_place() -> None:
     f = table.eval(mat, wo, wi)
     want = torch.stack([specs[int(m)].params["reflectance"].double() for m in mat]) * (wi[:, 2:] / torch.pi)
     torch.testing.assert_close(f, want)
+
+
+def test_plastics_of_one_kind_sample_as_they_do_alone():
+    """Two plastic colours share a kind; each lane's sampling weights use its own colour, not the batch's."""
+    rough = {"type": "roughplastic", "alpha": 0.3}
+    specs = [parse_material({"type": "plastic", "diffuse_reflectance": [0.9, 0.9, 0.9]}, "a"),
+             parse_material({**rough, "diffuse_reflectance": [0.05, 0.1, 0.05]}, "b"),
+             parse_material({"type": "plastic", "diffuse_reflectance": [0.05, 0.05, 0.1]}, "c"),
+             parse_material({**rough, "diffuse_reflectance": [0.8, 0.6, 0.9]}, "d")]  # fmt: skip
+    table = MaterialTable(specs)
+    assert table.num_kinds == 2
+    n = 3000
+    mat = torch.arange(n) % 4
+    wo, wi = _directions(n, 6).abs(), _directions(n, 7).abs()
+    u = torch.rand(n, 3, generator=torch.Generator().manual_seed(8), dtype=torch.float64)
+    pdf = table.eval_pdf(mat, wo, wi)[1]
+    s = table.sample(mat, wo, u[:, 0], u[:, 1:])
+    for m, spec in enumerate(specs):
+        lanes = (mat == m).nonzero().flatten()
+        alone = MaterialTable([spec])
+        zero = torch.zeros_like(lanes)
+        torch.testing.assert_close(pdf[lanes], alone.pdf(zero, wo[lanes], wi[lanes]), rtol=1e-12, atol=1e-15)
+        ref = alone.sample(zero, wo[lanes], u[lanes, 0], u[lanes, 1:])
+        torch.testing.assert_close(s.pdf[lanes], ref.pdf, rtol=1e-12, atol=1e-15)

@@ -63,8 +63,12 @@ def _active(wo: torch.Tensor, wi: torch.Tensor) -> torch.Tensor:
 
 
 def _specular_weight(diffuse_reflectance: torch.Tensor) -> torch.Tensor:
-    """Mitsuba's ``specular_sampling_weight = s_mean / (d_mean + s_mean)`` with ``s_mean = 1``."""
-    return 1.0 / (1.0 + diffuse_reflectance.mean())
+    """Mitsuba's ``specular_sampling_weight = s_mean / (d_mean + s_mean)`` with ``s_mean = 1``.
+
+    ``d_mean`` is the mean over the colour channels of each lane's reflectance ((3,) for one
+    material, (N,3) per lane), so a lane's weight never depends on the other lanes of a batch.
+    """
+    return 1.0 / (1.0 + diffuse_reflectance.mean(-1))
 
 
 def _plastic_prob_diffuse(diffuse_reflectance: torch.Tensor, f_o: torch.Tensor) -> torch.Tensor:

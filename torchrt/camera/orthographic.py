@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import torch
 
-from torchrt.camera.perspective import look_at
+from torchrt.camera.perspective import camera_transforms, look_at
 
 __all__ = ["OrthographicCamera"]
 
@@ -50,11 +50,9 @@ class OrthographicCamera:
             raise ValueError(f"resolution must be positive, got {self.width}x{self.height}")
         if not self.near_clip >= 0:
             raise ValueError(f"near_clip must be >= 0, got {self.near_clip}")
-        self.world_from_camera = torch.as_tensor(self.world_from_camera, dtype=torch.float64)
-        if self.prev_world_from_camera is None:
-            self.prev_world_from_camera = self.world_from_camera.clone()
-        else:
-            self.prev_world_from_camera = torch.as_tensor(self.prev_world_from_camera, dtype=torch.float64)
+        self.world_from_camera, self.prev_world_from_camera = camera_transforms(
+            self.world_from_camera, self.prev_world_from_camera
+        )
 
     @staticmethod
     def from_look_at(

@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import torch
 
 from torchrt.sampling.warps import square_to_uniform_disk_concentric
 
-__all__ = ["PerspectiveCamera", "look_at"]
+__all__ = ["PerspectiveCamera", "camera_transforms", "look_at"]
 
 
 def look_at(origin: torch.Tensor, target: torch.Tensor, up: torch.Tensor) -> torch.Tensor:
@@ -42,6 +43,15 @@ def look_at(origin: torch.Tensor, target: torch.Tensor, up: torch.Tensor) -> tor
     m = torch.eye(4, dtype=origin.dtype)
     m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = left, new_up, forward, origin
     return m
+
+
+def camera_transforms(world: Any, previous: Any | None) -> tuple[torch.Tensor, torch.Tensor]:
+    """A camera's ``world_from_camera`` and ``prev_world_from_camera`` as float64 (4,4) tensors.
+
+    The previous one defaults to a copy of the current (a camera that did not move).
+    """
+    m = torch.as_tensor(world, dtype=torch.float64)
+    return m, m.clone() if previous is None else torch.as_tensor(previous, dtype=torch.float64)
 
 
 @dataclass
@@ -83,11 +93,9 @@ class PerspectiveCamera:
             raise ValueError(f"fov_axis must be 'x' or 'y', got {self.fov_axis!r}")
         if self.lens_radius < 0 or self.focus_distance <= 0:
             raise ValueError("lens_radius must be >= 0 and focus_distance > 0")
-        self.world_from_camera = torch.as_tensor(self.world_from_camera, dtype=torch.float64)
-        if self.prev_world_from_camera is None:
-            self.prev_world_from_camera = self.world_from_camera.clone()
-        else:
-            self.prev_world_from_camera = torch.as_tensor(self.prev_world_from_camera, dtype=torch.float64)
+        self.world_from_camera, self.prev_world_from_camera = camera_transforms(
+            self.world_from_camera, self.prev_world_from_camera
+        )
 
     @staticmethod
     def from_look_at(

@@ -139,6 +139,13 @@ SCENES = {
         3,
         "an 8-bit PNG on diffuse reflectance: bilinear on a rectangle, nearest and mirror-wrapped on a sphere",
     ),
+    "textured_shapes": ValidationScene(
+        ROOT / "scenes" / "validation" / "textured_shapes.xml",
+        {},
+        4,
+        "textures on plastic, conductor colour and roughness, dielectric roughness; cube, disk, rotated "
+        "sphere and OBJ uv; a scene-level texture by reference",
+    ),
 }
 
 

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 
+import torchrt
 from torchrt.scene.mitsuba import MitsubaError, MitsubaWarning, mitsuba_to_dict
 
 DATA = Path(__file__).parent / "data"
@@ -525,7 +526,7 @@ def test_unknown_shape_type(tmp_path):
         ('<shape type="cube">\n<float name="radius" value="1"/></shape>', "radius", ["'radius'", "supported: "]),
         ('<bsdf type="diffuse">\n<rgb name="color" value="1"/></bsdf>', "color", ["supported: reflectance"]),
         ('<shape type="cube">\n<ref id="nothing"/></shape>', "nothing", ["unknown id 'nothing'"]),
-        ('<shape type="cube" id="c"/>\n<shape type="cube">\n<ref id="c"/></shape>', "ref", ["only references to"]),
+        ('<shape type="cube" id="c"/>\n<shape type="cube">\n<ref id="c"/></shape>', "ref", ["must name a <bsdf>"]),
         ('<bsdf type="diffuse" id="a"/>\n<bsdf type="diffuse" id="a"/>', 'id="a"/>\n', ["duplicate id 'a'"]),
         ('<bsdf type="twosided">\n<bsdf type="diffuse"/><bsdf type="diffuse"/></bsdf>', "twosided", ["exactly one"]),
         ('<bsdf type="dielectric">\n<string name="int_ior" value="unobtainium"/></bsdf>', "unobtain", ["bk7"]),
@@ -728,8 +729,60 @@ def test_checkerboard_texture_on_diffuse_reflectance(tmp_path):
     tex = mitsuba_to_dict(path)["materials"]["floor"]["reflectance"]
     assert tex["type"] == "checkerboard" and tex["color0"] == [0.9, 0.9, 0.9]
     assert tex["to_uv"] == [[4.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 1.0]]
-    body = '<bsdf type="roughplastic">\n<texture type="checkerboard" name="diffuse_reflectance"/></bsdf>'
+    body = '<bsdf type="roughplastic">\n<texture type="checkerboard" name="alpha"/></bsdf>'
     bad = write(tmp_path, body)
-    raises_at(bad, "texture", "<texture", "supported: ")
+    raises_at(bad, "texture", "<texture", "roughplastic bsdf is not supported; supported: diffuse_reflectance")
     bad = write(tmp_path, '<bsdf type="diffuse">\n<texture type="checkerboard" name="alpha"/></bsdf>')
     raises_at(bad, "texture", "<texture", "not supported; supported: reflectance")
+
+
+def test_scene_level_textures_by_reference_on_every_textured_parameter(tmp_path):
+    body = ('<texture type="checkerboard" id="tiles"><rgb name="color0" value="0.7"/></texture>\n'
+            '<bsdf type="plastic" id="p"><ref name="diffuse_reflectance" id="tiles"/></bsdf>\n'
+            '<bsdf type="roughconductor" id="c"><ref name="specular_reflectance" id="tiles"/>'
+            '<texture type="checkerboard" name="alpha"/></bsdf>\n'
+            '<bsdf type="roughdielectric" id="d"><ref name="alpha" id="tiles"/></bsdf>\n'
+            '<shape type="obj"><string name="filename" value="m.obj"/>'
+            '<boolean name="flip_tex_coords" value="false"/></shape>')  # fmt: skip
+    materials = (out := mitsuba_to_dict(write(tmp_path, body)))["materials"]
+    assert materials["p"]["diffuse_reflectance"]["color0"] == [0.7, 0.7, 0.7]
+    assert materials["c"]["specular_reflectance"]["type"] == "checkerboard"
+    assert materials["c"]["alpha"]["type"] == "checkerboard" and materials["d"]["alpha"]["type"] == "checkerboard"
+    assert out["shapes"][0]["flip_tex_coords"] is False
+
+
+@pytest.mark.parametrize(("body", "needle", "patterns"), [
+    ('<bsdf type="diffuse">\n<ref name="reflectance" id="nowhere"/></bsdf>', "ref", ["unknown id 'nowhere'"]),
+    ('<bsdf type="diffuse" id="b"/>\n<bsdf type="diffuse">\n<ref name="reflectance" id="b"/></bsdf>', "ref",
+     ["id 'b' is a <bsdf>; a reference here must name a <texture>"]),
+    ('<texture type="checkerboard"/>', "texture", ["a texture at the scene level needs an id"]),
+    ('<bsdf type="dielectric">\n<texture type="checkerboard" name="int_ior"/></bsdf>', "texture",
+     ["unsupported element inside"]),
+])  # fmt: skip
+def test_bad_texture_references_name_file_line_and_element(tmp_path, body, needle, patterns):
+    path = write(tmp_path, body)
+    with pytest.raises(MitsubaError) as info:
+        mitsuba_to_dict(path)
+    message = str(info.value)
+    assert str(path.resolve()) in message and f"line {info.value.line}:" in message
+    assert info.value.element.startswith("<" + needle) and info.value.element in message
+    for pattern in patterns:
+        assert re.search(re.escape(pattern), message), (pattern, message)
+
+
+def test_integrator_rr_depth_and_hide_emitters_are_honoured(tmp_path):
+    body = ('<integrator type="path"><integer name="max_depth" value="6"/><integer name="rr_depth" value="3"/>'
+            '<boolean name="hide_emitters" value="true"/></integrator>')  # fmt: skip
+    render = mitsuba_to_dict(write(tmp_path, body))["render"]
+    assert (render["max_depth"], render["rr_depth"], render["hide_emitters"]) == (6, 3, True)
+    scene = torchrt.load_scene(write(tmp_path, body + '<emitter type="constant"/>'))
+    assert scene.render_options["rr_depth"] == 3 and scene.render_options["hide_emitters"] is True
+    with pytest.raises(MitsubaError, match="rr_depth 0 must be >= 1"):
+        mitsuba_to_dict(write(tmp_path, '<integrator type="path"><integer name="rr_depth" value="0"/></integrator>'))
+
+
+def test_nonlinear_plastic_is_refused_and_linear_accepted(tmp_path):
+    ok = '<bsdf type="plastic" id="p"><boolean name="nonlinear" value="false"/></bsdf>'
+    assert "nonlinear" not in mitsuba_to_dict(write(tmp_path, ok))["materials"]["p"]
+    with pytest.raises(MitsubaError, match="nonlinear=true is not supported"):
+        mitsuba_to_dict(write(tmp_path, ok.replace("false", "true")))

@@ -33,6 +33,7 @@ SCENES = {
     "orthographic": (ROOT / "scenes" / "validation" / "orthographic.xml", {}),
     "checkerboard": (ROOT / "scenes" / "validation" / "checkerboard.xml", {}),
     "bitmap": (ROOT / "scenes" / "validation" / "bitmap.xml", {}),
+    "textured_shapes": (ROOT / "scenes" / "validation" / "textured_shapes.xml", {}),
 }
 
 

@@ -327,8 +327,8 @@ class PathIntegrator:
             max_depth, rr_depth = 2, 1 << 30
         else:
             max_depth = int(options.get("max_depth", defaults.get("max_depth", 8)))  # type: ignore[arg-type]
-            rr_depth = int(options.get("rr_depth", 5))  # type: ignore[arg-type]
-        hide = options.get("hide_emitters", False)
+            rr_depth = int(options.get("rr_depth", defaults.get("rr_depth", 5)))  # type: ignore[arg-type]
+        hide = options.get("hide_emitters", defaults.get("hide_emitters", False))
         if hide not in (False, True, "specular"):
             raise ValueError(f"hide_emitters must be False, True or 'specular', got {hide!r}")
         popts = PathOptions(

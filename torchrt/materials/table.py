@@ -21,7 +21,7 @@ from typing import Any
 import torch
 
 from torchrt.materials.record import BSDFSample
-from torchrt.materials.textures import eval_texture
+from torchrt.materials.textures import eval_texture, eval_texture_1
 from torchrt.scene.specs import MaterialSpec, TextureSpec, parse_material
 
 __all__ = ["BSDFSample", "MaterialTable"]
@@ -70,6 +70,15 @@ def _opt(c: Colours, name: str, like: torch.Tensor) -> torch.Tensor | None:
     return c[name].to(like) if name in c else None
 
 
+def _alpha(spec: MaterialSpec) -> Callable[[Colours, torch.Tensor], torch.Tensor | float]:
+    """A rough material's roughness: its number, or per lane (N,) from a texture (``c["alpha"]``)."""
+    given = spec.params.get("alpha", 0.0)
+    if isinstance(given, TextureSpec):
+        return lambda c, like: c["alpha"].to(like).clamp(min=1e-4)
+    fixed = max(float(given), 1e-4)
+    return lambda c, like: fixed
+
+
 def _smooth_conductor(spec: MaterialSpec) -> _Bsdf:
     from torchrt.materials.bsdfs import conductor_fresnel
 
@@ -99,20 +108,20 @@ def _diffuse(spec: MaterialSpec) -> _Bsdf:
 def _rough_conductor(spec: MaterialSpec) -> _Bsdf:
     from torchrt.materials.bsdfs import rough_conductor_eval, rough_conductor_pdf, rough_conductor_sample
 
-    alpha = max(spec.params["alpha"], 1e-4)
+    alpha = _alpha(spec)
     dist = spec.params.get("distribution", "ggx")
     vis = bool(spec.params.get("sample_visible", True))
 
     def eval_(wo: torch.Tensor, wi: torch.Tensor, c: Colours) -> torch.Tensor:
-        f = rough_conductor_eval(alpha, wo, wi, _opt(c, "eta", wo), _opt(c, "k", wo), dist)
+        f = rough_conductor_eval(alpha(c, wo), wo, wi, _opt(c, "eta", wo), _opt(c, "k", wo), dist)
         return c["specular_reflectance"].to(wo) * f
 
     def sample(wo: torch.Tensor, ul: torch.Tensor, u: torch.Tensor, c: Colours) -> BSDFSample:
-        s = rough_conductor_sample(alpha, wo, u, _opt(c, "eta", wo), _opt(c, "k", wo), dist, vis)
+        s = rough_conductor_sample(alpha(c, wo), wo, u, _opt(c, "eta", wo), _opt(c, "k", wo), dist, vis)
         s = _as_sample(s, wo.shape[0], wo.device)
         return s._replace(weight=s.weight * c["specular_reflectance"].to(wo))
 
-    return _Bsdf(eval_, lambda wo, wi, c: rough_conductor_pdf(alpha, wo, wi, dist, vis), sample, False)
+    return _Bsdf(eval_, lambda wo, wi, c: rough_conductor_pdf(alpha(c, wo), wo, wi, dist, vis), sample, False)
 
 
 def _from_module(spec: MaterialSpec) -> _Bsdf:
@@ -121,7 +130,7 @@ def _from_module(spec: MaterialSpec) -> _Bsdf:
 
     p = spec.params
     eta = p["int_ior"] / p["ext_ior"]
-    alpha = max(p.get("alpha", 0.0), 1e-4)
+    alpha_of = _alpha(spec)
     dist = p.get("distribution", "ggx")
     vis = bool(p.get("sample_visible", True))
     if spec.type == "dielectric":
@@ -132,16 +141,18 @@ def _from_module(spec: MaterialSpec) -> _Bsdf:
         return _Bsdf(_zeros3, _zeros1, sample, True)
     if spec.type == "roughdielectric":
         return _Bsdf(
-            lambda wo, wi, c: dielectric.rough_dielectric_eval(alpha, eta, wo, wi, dist),
-            lambda wo, wi, c: dielectric.rough_dielectric_pdf(alpha, eta, wo, wi, dist, vis),
+            lambda wo, wi, c: dielectric.rough_dielectric_eval(alpha_of(c, wo), eta, wo, wi, dist),
+            lambda wo, wi, c: dielectric.rough_dielectric_pdf(alpha_of(c, wo), eta, wo, wi, dist, vis),
             lambda wo, ul, u, c: _as_sample(
-                dielectric.rough_dielectric_sample(alpha, eta, wo, ul, u, dist, vis), len(wo), wo.device
+                dielectric.rough_dielectric_sample(alpha_of(c, wo), eta, wo, ul, u, dist, vis), len(wo), wo.device
             ),
             False,
         )
 
     def r(c: Colours, like: torch.Tensor) -> torch.Tensor:
         return c["diffuse_reflectance"].to(like)
+
+    alpha = max(float(p.get("alpha", 0.0)), 1e-4)  # a plastic's roughness is a number (never a texture)
 
     if spec.type == "plastic":
         return _Bsdf(
@@ -204,6 +215,35 @@ def _textures(spec: MaterialSpec) -> dict[str, TextureSpec]:
     if spec.type == "twosided":
         return _textures(spec.params["bsdf"])
     return {k: v for k, v in spec.params.items() if isinstance(v, TextureSpec)}
+
+
+#: Parameters that take one number per lane (the others are colours).
+_FLOAT_PARAMS = frozenset({"alpha"})
+
+
+def _eval_textures(textures: dict[str, TextureSpec], uv: torch.Tensor) -> Colours:
+    """Each textured parameter at ``uv``: (N,3) colours, or (N,) numbers for float parameters."""
+    return {
+        name: (eval_texture_1 if name in _FLOAT_PARAMS else eval_texture)(tex, uv) for name, tex in textures.items()
+    }
+
+
+def _albedo_texture(spec: MaterialSpec) -> tuple[TextureSpec, torch.Tensor] | None:
+    """The texture that colours a material's G-buffer albedo, and the factor it is multiplied by.
+
+    Diffuse ``reflectance`` and plastic ``diffuse_reflectance`` as they are; a conductor's
+    ``specular_reflectance`` times its normal-incidence Fresnel reflectance.
+    """
+    if spec.type == "twosided":
+        return _albedo_texture(spec.params["bsdf"])
+    for name in ("reflectance", "diffuse_reflectance", "specular_reflectance"):
+        tex = spec.params.get(name)
+        if isinstance(tex, TextureSpec):
+            if name != "specular_reflectance" or "eta" not in spec.params:
+                return tex, torch.ones(3)
+            eta, k = spec.params["eta"], spec.params["k"]
+            return tex, ((eta - 1) ** 2 + k**2) / ((eta + 1) ** 2 + k**2)
+    return None
 
 
 def _kind(spec: MaterialSpec) -> tuple[Hashable, Colours]:
@@ -352,13 +392,13 @@ class MaterialTable:
         safe = mat.clamp(min=0)
         a = self._albedo.index_select(0, safe)
         if uv is not None and bool(self._textured.any()):
-            for m, spec in enumerate(self.specs):
-                tex = _textures(spec)
-                if "reflectance" in tex or "diffuse_reflectance" in tex:
-                    lanes = (mat == m).nonzero().flatten()
-                    if lanes.numel():
-                        t = tex.get("reflectance", tex.get("diffuse_reflectance"))
-                        a = a.index_copy(0, lanes, eval_texture(t, uv.index_select(0, lanes)).to(a.dtype))
+            for m in self._textured.nonzero().flatten().tolist():
+                found = _albedo_texture(self.specs[m])
+                lanes = (mat == m).nonzero().flatten() if found is not None else None
+                if lanes is not None and lanes.numel():
+                    tex, factor = found  # type: ignore[misc]
+                    value = eval_texture(tex, uv.index_select(0, lanes)) * factor.to(uv)
+                    a = a.index_copy(0, lanes, value.to(a.dtype))
         return torch.where((mat >= 0)[:, None], a, torch.zeros_like(a))
 
     def delta_only(self, mat: torch.Tensor) -> torch.Tensor:
@@ -394,7 +434,7 @@ class MaterialTable:
             if count == n:
                 single = next(iter(table.values())).shape[0] == 1 if table else True
                 colours = {name: t[0] if single else t.index_select(0, rows) for name, t in table.items()}
-                colours |= {name: eval_texture(tex, uv) for name, tex in textures.items()}  # type: ignore[arg-type]
+                colours |= _eval_textures(textures, uv)  # type: ignore[arg-type]
                 yield self._kinds[k], None, colours
                 continue
             idx = (kind == k).nonzero().flatten()
@@ -405,7 +445,7 @@ class MaterialTable:
                 colours = {name: t.index_select(0, r) for name, t in table.items()}
             if textures:
                 lanes_uv = uv.index_select(0, idx)  # type: ignore[union-attr]
-                colours |= {name: eval_texture(tex, lanes_uv) for name, tex in textures.items()}
+                colours |= _eval_textures(textures, lanes_uv)
             yield self._kinds[k], idx, colours
 
     def eval(

@@ -13,7 +13,10 @@ import torch
 
 from torchrt.scene.specs import TextureSpec
 
-__all__ = ["eval_texture"]
+__all__ = ["LUMINANCE", "eval_texture", "eval_texture_1"]
+
+#: Rec. 709 luminance weights: how Mitsuba 3 reads an RGB texture where a number is wanted.
+LUMINANCE = (0.212671, 0.715160, 0.072169)
 
 
 def eval_texture(texture: TextureSpec, uv: torch.Tensor) -> torch.Tensor:
@@ -37,6 +40,23 @@ def eval_texture(texture: TextureSpec, uv: torch.Tensor) -> torch.Tensor:
     c0 = texture.params["color0"].to(device=uv.device, dtype=uv.dtype)
     c1 = texture.params["color1"].to(device=uv.device, dtype=uv.dtype)
     return torch.where(same[:, None], c0, c1)
+
+
+def eval_texture_1(texture: TextureSpec, uv: torch.Tensor) -> torch.Tensor:
+    """(N,) the texture at ``uv`` where a number is wanted (a roughness): Mitsuba 3's ``eval_1``.
+
+    The luminance of the colour, with one exception kept for agreement with Mitsuba 3: its
+    checkerboard's ``eval_1`` gives ``color0`` where the fractional parts of u and v lie on
+    *different* sides of 1/2, the opposite of its colour lookup (``eval``). torchrt does the
+    same, so a Mitsuba scene's roughness pattern lands where Mitsuba puts it.
+    """
+    if texture.type == "checkerboard":
+        swapped = TextureSpec("checkerboard", {**texture.params, "color0": texture.params["color1"],
+                                               "color1": texture.params["color0"]})  # fmt: skip
+        value = eval_texture(swapped, uv)
+    else:
+        value = eval_texture(texture, uv)
+    return value @ torch.tensor(LUMINANCE, dtype=value.dtype, device=value.device)
 
 
 def _wrap(i: torch.Tensor, size: int, mode: str) -> torch.Tensor:

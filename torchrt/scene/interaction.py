@@ -12,6 +12,12 @@ from torchrt.scene.records import ScenePrimitives, SurfaceInteraction
 __all__ = ["surface_interaction"]
 
 
+def _polar(xy: torch.Tensor) -> torch.Tensor:
+    """Mitsuba 3's disk uv ``(r, phi / 2 pi)`` of (N,2) local xy, ``phi`` in ``[0, 2 pi)`` from +x."""
+    v = torch.atan2(xy[:, 1], xy[:, 0]) / (2 * math.pi)
+    return torch.stack([xy.norm(dim=1), torch.where(v < 0, v + 1, v)], 1)
+
+
 def surface_interaction(
     prims: ScenePrimitives, origins: torch.Tensor, directions: torch.Tensor, hits: Hits, with_uv: bool = False
 ) -> SurfaceInteraction:
@@ -55,13 +61,18 @@ def surface_interaction(
             if prims.triangle_uv is not None and prims.triangle_has_uv is not None:
                 tuv = prims.triangle_uv.index_select(0, tid)
                 inter = (1 - b1 - b2) * tuv[:, 0] + b1 * tuv[:, 1] + b2 * tuv[:, 2]
+                if prims.triangle_polar_uv is not None and bool(prims.triangle_polar_uv.any()):
+                    inter = torch.where(prims.triangle_polar_uv.index_select(0, tid)[:, None], _polar(inter), inter)
                 bary = torch.where(prims.triangle_has_uv.index_select(0, tid)[:, None], inter, bary)
             uv = torch.where(is_tri[:, None], bary, uv)
         if num_sph:
-            # Mitsuba's sphere: phi from +x towards +y, theta from +z, about the centre.
-            phi = torch.atan2(n_sph[:, 1], n_sph[:, 0])
+            # Mitsuba's sphere: phi from +x towards +y, theta from +z, about the centre, in its frame.
+            local = n_sph
+            if prims.sphere_to_local is not None:
+                local = torch.einsum("nij,nj->ni", prims.sphere_to_local.index_select(0, sid), n_sph)
+            phi = torch.atan2(local[:, 1], local[:, 0])
             phi = torch.where(phi < 0, phi + 2 * math.pi, phi)
-            theta = torch.acos(n_sph[:, 2].clamp(-1.0, 1.0))
+            theta = torch.acos(local[:, 2].clamp(-1.0, 1.0))
             uv = torch.where(is_sph[:, None], torch.stack([phi / (2 * math.pi), theta / math.pi], 1), uv)
     p = torch.where(is_tri[:, None], p_tri, torch.where(is_sph[:, None], p_sph, zeros))
     n = torch.where(is_tri[:, None], n_tri, torch.where(is_sph[:, None], n_sph, zeros))

@@ -19,6 +19,7 @@ import torch
 
 from torchrt.camera.orthographic import OrthographicCamera
 from torchrt.camera.perspective import PerspectiveCamera
+from torchrt.geometry.normals import angle_weighted_normals
 from torchrt.sampling.samplers import MITSUBA_SAMPLERS
 from torchrt.scene.scene import Scene, SceneError
 from torchrt.scene.specs import EmitterSpec, MaterialSpec, SpecError, TextureSpec, parse_emitter, parse_material
@@ -180,7 +181,7 @@ def _camera(d: Any, src: str) -> PerspectiveCamera | OrthographicCamera:
 
 
 def _render_options(d: Any, src: str) -> dict[str, Any]:
-    d = _keys(d, {"integrator", "spp", "max_depth", "sampler", "seed"}, src, "render")
+    d = _keys(d, {"integrator", "spp", "max_depth", "sampler", "seed", "rr_depth", "hide_emitters"}, src, "render")
     out = {
         "integrator": d.get("integrator", "path"),
         "spp": _int(d.get("spp", 16), src, "render.spp", 1),
@@ -208,6 +209,12 @@ def _render_options(d: Any, src: str) -> dict[str, Any]:
     md = out["max_depth"]
     if isinstance(md, bool) or not isinstance(md, int) or (md < 1 and md != -1):
         raise _fail(src, "render.max_depth", f"expected an integer >= 1 or -1 (unbounded), got {md!r}")
+    if "rr_depth" in d:
+        out["rr_depth"] = _int(d["rr_depth"], src, "render.rr_depth", 1)
+    if "hide_emitters" in d:
+        if not isinstance(d["hide_emitters"], bool):
+            raise _fail(src, "render.hide_emitters", f"expected true or false, got {d['hide_emitters']!r}")
+        out["hide_emitters"] = d["hide_emitters"]
     return out
 
 
@@ -257,18 +264,20 @@ def _rectangle() -> tuple[torch.Tensor, torch.Tensor]:
     return v, torch.tensor([[0, 1, 2], [0, 2, 3]])
 
 
-def _cube() -> tuple[torch.Tensor, torch.Tensor]:
-    verts, faces = [], []
-    for axis in range(3):
-        for sign in (-1.0, 1.0):
-            r, u = [(axis + 1) % 3, (axis + 2) % 3]
-            base = len(verts)
-            for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
-                p = [0.0, 0.0, 0.0]
-                p[axis], p[r], p[u] = sign, a * sign, b
-                verts.append(p)
-            faces += [[base, base + 1, base + 2], [base, base + 2, base + 3]]
-    return torch.tensor(verts, dtype=torch.float64), torch.tensor(faces)
+def _cube() -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Mitsuba 3's cube: 6 faces of 4 vertices each, every face mapped onto ``[0, 1]^2`` in uv.
+
+    Face ``s`` has outward normal ``-y, +y, +x, +z, -x, -z`` for ``s = 0..5``; its corners are
+    the cube corners ``(+-1, +-1, +-1)`` (bit ``k`` of the corner index is axis ``k``'s sign)
+    listed below, with uv ``(0,1), (1,1), (1,0), (0,0)``; its triangles are ``(0,1,2)`` and ``(3,0,2)``.
+    """
+    corners = torch.tensor([[1.0 if c & 1 else -1.0, 1.0 if c & 2 else -1.0, 1.0 if c & 4 else -1.0]
+                            for c in range(8)], dtype=torch.float64)  # fmt: skip
+    index = torch.tensor([1, 5, 4, 0, 3, 2, 6, 7, 1, 3, 7, 5, 5, 7, 6, 4, 4, 6, 2, 0, 3, 1, 0, 2])
+    uv = torch.tensor([[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]], dtype=torch.float64).repeat(6, 1)
+    base = 4 * torch.arange(6)[:, None]
+    faces = torch.cat([base + torch.tensor([0, 1, 2]), base + torch.tensor([3, 0, 2])], 1).reshape(12, 3)
+    return corners[index], faces, uv
 
 
 def _disk(segments: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -279,9 +288,15 @@ def _disk(segments: int) -> tuple[torch.Tensor, torch.Tensor]:
     return v, torch.stack([torch.zeros_like(i), 1 + i, 1 + (i + 1) % segments], 1)
 
 
+#: File suffixes whose texture coordinates Mitsuba 3 turns upside down (``v -> 1 - v``) unless
+#: ``flip_tex_coords`` is false: OBJ's (its ``obj`` plugin), not PLY's (``ply``).
+FLIP_TEX_COORDS_SUFFIXES = (".obj",)
+
+
 def _mesh_file(
     d: dict[str, Any], src: str, path: str, base: Path
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
+    """A mesh file's vertices, faces, vertex normals (None: face normals) and vertex uv (None: none in the file)."""
     import trimesh
 
     if "filename" not in d or not isinstance(d["filename"], str):
@@ -299,10 +314,26 @@ def _mesh_file(
     v = torch.as_tensor(mesh.vertices.copy(), dtype=torch.float64)
     if not bool(torch.isfinite(v).all()):
         raise _fail(src, f"{path}.filename", f"{file} has non-finite vertex coordinates")
+    faces = torch.as_tensor(mesh.faces.copy())
     normals = None
-    if not d.get("face_normals", False) and "vertex_normals" in mesh._cache:
-        normals = torch.as_tensor(mesh.vertex_normals.copy(), dtype=torch.float64)
-    return v, torch.as_tensor(mesh.faces.copy()), normals
+    if not d.get("face_normals", False):
+        # The file's vertex normals, or (where it has none) smooth ones made as Mitsuba 3 makes them.
+        if "vertex_normals" in mesh._cache:
+            normals = torch.as_tensor(mesh.vertex_normals.copy(), dtype=torch.float64)
+        else:
+            normals = angle_weighted_normals(v, faces)
+    uv = None
+    given = getattr(mesh.visual, "uv", None)
+    if given is not None and len(given) == len(v):
+        uv = torch.as_tensor(given.copy(), dtype=torch.float64)
+        if not bool(torch.isfinite(uv).all()):
+            raise _fail(src, f"{path}.filename", f"{file} has non-finite texture coordinates")
+        flip = d.get("flip_tex_coords", file.suffix.lower() in FLIP_TEX_COORDS_SUFFIXES)
+        if not isinstance(flip, bool):
+            raise _fail(src, f"{path}.flip_tex_coords", f"expected true or false, got {flip!r}")
+        if flip:
+            uv = torch.stack([uv[:, 0], 1 - uv[:, 1]], 1)
+    return v, faces, normals, uv
 
 
 def _material(x: Any, materials: dict[str, MaterialSpec], src: str, path: str, base: Path) -> MaterialSpec:
@@ -367,7 +398,7 @@ def _add_shape(
         "disk": {"segments"},
         "rectangle": set(),
         "cube": set(),
-    }.get(kind, {"filename", "face_normals"})
+    }.get(kind, {"filename", "face_normals", "flip_tex_coords"})
     if kind not in SHAPE_TYPES:
         raise _fail(src, f"{path}.type", f"unknown shape {kind!r}; known: {', '.join(SHAPE_TYPES)}")
     _keys(d, common | extra, src, path)
@@ -400,22 +431,26 @@ def _add_shape(
             raise _fail(src, f"{path}.to_world", "a sphere's transform may only rotate, translate and scale uniformly")
         if radius <= 0:
             raise _fail(src, f"{path}.radius", f"must be > 0, got {radius}")
-        scene.add_sphere((m @ center)[:3], radius * float(s[0]), name=name, material=mat, emitter=emitter)
+        to_local = (lin / float(s[0])).T  # uv is measured in to_world's frame, as in Mitsuba 3
+        scene.add_sphere(
+            (m @ center)[:3], radius * float(s[0]), name=name, material=mat, emitter=emitter, to_local=to_local
+        )
     else:
-        normals, uv = None, None
+        normals, uv, polar = None, None, False
         if kind in MESH_TYPES:
-            v, f, normals = _mesh_file(d, src, path, base)
+            v, f, normals, uv = _mesh_file(d, src, path, base)
         elif kind == "rectangle":
             v, f = _rectangle()
             uv = (v[:, :2] + 1) / 2  # Mitsuba's rectangle: uv = (local xy + 1) / 2
         elif kind == "cube":
-            v, f = _cube()
+            v, f, uv = _cube()
         else:
             v, f = _disk(_int(d.get("segments", 64), src, f"{path}.segments", 3))
+            uv, polar = v[:, :2].clone(), True  # Mitsuba's disk: uv = (r, phi / 2 pi) of local xy
         v = v @ m[:3, :3].T + m[:3, 3]
         if normals is not None:
             normals = normals @ torch.linalg.inv(m[:3, :3])  # inverse transpose, applied to row vectors
-        scene.add_mesh(v, f, normals, name=name, material=mat, emitter=emitter, uv=uv)
+        scene.add_mesh(v, f, normals, name=name, material=mat, emitter=emitter, uv=uv, polar_uv=polar)
 
 
 def load_scene(

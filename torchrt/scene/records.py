@@ -20,8 +20,8 @@ class SurfaceInteraction:
         shape_id: (N,) int64 index of the shape hit, -1 on a miss.
         valid: (N,) bool, the ray hit something.
         uv: (N,2) surface coordinates, Mitsuba 3's: a mesh's interpolated vertex uv (its
-            barycentrics where it has none), a sphere's ``(phi / 2 pi, theta / pi)`` about its
-            centre; None where the caller did not ask for them.
+            barycentrics where it has none), a disk's ``(r, phi / 2 pi)``, a sphere's
+            ``(phi / 2 pi, theta / pi)`` in its own frame; None where the caller did not ask for them.
     """
 
     p: torch.Tensor
@@ -30,6 +30,8 @@ class SurfaceInteraction:
     shape_id: torch.Tensor
     valid: torch.Tensor
     uv: torch.Tensor | None = None
+    polar_uv: bool = False
+    to_local: torch.Tensor | None = None
 
 
 @dataclass(frozen=True)
@@ -45,6 +47,10 @@ class ScenePrimitives:
         prim_shape: (T+S,) int64 shape id of every primitive.
         triangle_uv: (T,3,2) vertex uv coordinates (zeros where the mesh has none), or None.
         triangle_has_uv: (T,) bool, the mesh has uv coordinates, or None.
+        triangle_polar_uv: (T,) bool, the triangle's vertex uv are local xy to be turned into
+            polar ``(r, phi / 2 pi)`` at the hit (Mitsuba's disk), or None.
+        sphere_to_local: (S,3,3) rotation of world directions into each sphere's frame (the
+            frame its uv is measured in), or None for the identity.
     """
 
     triangles: torch.Tensor
@@ -55,6 +61,8 @@ class ScenePrimitives:
     prim_shape: torch.Tensor
     triangle_uv: torch.Tensor | None = None
     triangle_has_uv: torch.Tensor | None = None
+    triangle_polar_uv: torch.Tensor | None = None
+    sphere_to_local: torch.Tensor | None = None
 
     @property
     def num_triangles(self) -> int:
@@ -75,6 +83,8 @@ class Shape:
         center: (3,) sphere centre, or None for a mesh.
         radius: sphere radius (0 for a mesh).
         uv: (V,2) per-vertex surface coordinates, or None.
+        polar_uv: the vertex uv are local xy, turned into ``(r, phi / 2 pi)`` at a hit (disks).
+        to_local: (3,3) rotation of world directions into a sphere's frame, or None (identity).
     """
 
     kind: str
@@ -85,3 +95,5 @@ class Shape:
     center: torch.Tensor | None = None
     radius: float = 0.0
     uv: torch.Tensor | None = None
+    polar_uv: bool = False
+    to_local: torch.Tensor | None = None

@@ -108,6 +108,7 @@ class Scene:
         material: Any = None,
         emitter: Any = None,
         uv: torch.Tensor | Any | None = None,
+        polar_uv: bool = False,
     ) -> int:
         """Add a triangle mesh; returns its shape id.
 
@@ -117,6 +118,8 @@ class Scene:
             normals: optional (V,3) per-vertex shading normals.
             uv: optional (V,2) per-vertex surface coordinates (textures); without them a hit's
                 uv is its barycentric coordinates, as in Mitsuba 3.
+            polar_uv: ``uv`` holds each vertex's local xy, and a hit's uv is the polar
+                ``(r, phi / 2 pi)`` of the interpolated xy (Mitsuba 3's disk parameterisation).
             name: label used in error messages and ``info``.
             material: a :class:`~torchrt.scene.specs.MaterialSpec` (None: the default grey).
             emitter: an area :class:`~torchrt.scene.specs.EmitterSpec` or None.
@@ -147,7 +150,9 @@ class Scene:
             tex = self._as_float(uv, f"{label}: uv", width=2)
             if tex.shape[0] != v.shape[0]:
                 raise SceneError(f"{label}: uv must have shape [{v.shape[0]}, 2], got {list(tex.shape)}")
-        self._shapes.append(Shape("mesh", label, vertices=v, faces=f, normals=nrm, uv=tex))
+        if polar_uv and tex is None:
+            raise SceneError(f"{label}: polar_uv needs the vertices' local xy as uv")
+        self._shapes.append(Shape("mesh", label, vertices=v, faces=f, normals=nrm, uv=tex, polar_uv=polar_uv))
         return self._added(material, emitter)
 
     def _added(self, material: Any, emitter: Any) -> int:
@@ -195,7 +200,7 @@ class Scene:
         self._ready()
         return ScenePrimitives(
             self._tri, self._tri_normals, self._tri_has_normals, self._sph_c, self._sph_r, self._prim_shape,
-            self._tri_uv, self._tri_has_uv,
+            self._tri_uv, self._tri_has_uv, self._tri_polar_uv, self._sph_to_local,
         )  # fmt: skip
 
     def add_trimesh(self, mesh: Any, name: str | None = None, smooth: bool = True) -> int:
@@ -237,8 +242,12 @@ class Scene:
         name: str | None = None,
         material: Any = None,
         emitter: Any = None,
+        to_local: torch.Tensor | Any | None = None,
     ) -> int:
         """Add an analytic sphere; returns its shape id (``material``/``emitter`` as in :meth:`add_mesh`).
+
+        ``to_local`` (3,3) rotates world directions into the sphere's own frame, in which its uv
+        ``(phi / 2 pi, theta / pi)`` is measured (Mitsuba 3 measures it in the frame of ``to_world``).
 
         Raises:
             SceneError: non-finite centre, or a radius that is not finite and positive.
@@ -248,7 +257,12 @@ class Scene:
         r = float(radius)
         if not (r > 0 and r < float("inf")):
             raise SceneError(f"{label}: radius must be finite and > 0, got {radius}")
-        self._shapes.append(Shape("sphere", label, center=c, radius=r))
+        rot = None
+        if to_local is not None:
+            rot = self._as_float(to_local, f"{label}: to_local")
+            if rot.shape != (3, 3):
+                raise SceneError(f"{label}: to_local must have shape [3, 3], got {list(rot.shape)}")
+        self._shapes.append(Shape("sphere", label, center=c, radius=r, to_local=rot))
         return self._added(material, emitter)
 
     def _as_float(self, x: Any, what: str, width: int = 3) -> torch.Tensor:
@@ -269,7 +283,7 @@ class Scene:
         import time
 
         start = time.perf_counter()
-        tris, tri_shape, tri_normals, has_n, tri_uv, has_uv = [], [], [], [], [], []
+        tris, tri_shape, tri_normals, has_n, tri_uv, has_uv, polar = [], [], [], [], [], [], []
         for sid, s in enumerate(self._shapes):
             if s.kind == "mesh":
                 assert s.vertices is not None and s.faces is not None
@@ -280,6 +294,7 @@ class Scene:
                 has_n.append(torch.full((s.faces.shape[0],), s.normals is not None, device=self.device))
                 tri_uv.append(s.uv[s.faces] if s.uv is not None else torch.zeros_like(tris[-1][:, :, :2]))
                 has_uv.append(torch.full((s.faces.shape[0],), s.uv is not None, device=self.device))
+                polar.append(torch.full((s.faces.shape[0],), s.polar_uv, device=self.device))
         spheres = [(sid, s) for sid, s in enumerate(self._shapes) if s.kind == "sphere"]
         kw = {"device": self.device, "dtype": self.dtype}
         self._tri = torch.cat(tris) if tris else torch.zeros((0, 3, 3), **kw)
@@ -287,9 +302,15 @@ class Scene:
         self._tri_has_normals = torch.cat(has_n) if tris else torch.zeros(0, dtype=torch.bool, device=self.device)
         self._tri_uv = torch.cat(tri_uv) if tris else torch.zeros((0, 3, 2), **kw)
         self._tri_has_uv = torch.cat(has_uv) if tris else torch.zeros(0, dtype=torch.bool, device=self.device)
+        self._tri_polar_uv = torch.cat(polar) if tris else torch.zeros(0, dtype=torch.bool, device=self.device)
         sph_c = torch.stack([s.center for _, s in spheres]) if spheres else torch.zeros((0, 3), **kw)
         sph_r = torch.tensor([s.radius for _, s in spheres], **kw)
         self._sph_c, self._sph_r = sph_c, sph_r
+        eye = torch.eye(3, **kw)
+        self._sph_to_local = (
+            torch.stack([s.to_local if s.to_local is not None else eye for _, s in spheres])
+            if any(s.to_local is not None for _, s in spheres) else None
+        )
         self._prim_shape = torch.cat(
             [*tri_shape, torch.tensor([sid for sid, _ in spheres], dtype=torch.int64, device=self.device)]
         )
@@ -512,7 +533,10 @@ class Scene:
         if self._sph_c.shape[0] and bool(is_sph.any()):
             sid = (prim - num_tri).clamp(min=0)
             p = o + t.nan_to_num(posinf=0.0)[:, None] * d
-            uv = torch.where(is_sph[:, None], sphere_uv(p - self._sph_c[sid]), uv)
+            local = p - self._sph_c[sid]
+            if self._sph_to_local is not None:
+                local = torch.einsum("nij,nj->ni", self._sph_to_local[sid], local)
+            uv = torch.where(is_sph[:, None], sphere_uv(local), uv)
         return Hits(t, prim, uv)
 
     def intersect(self, rays: Rays) -> Hits:

@@ -143,6 +143,28 @@ def _texture(d: dict[str, Any], what: str) -> TextureSpec:
     })  # fmt: skip
 
 
+def _color_or_texture(
+    d: dict[str, Any], key: str, default: Any, what: str, bounded: bool = True
+) -> torch.Tensor | TextureSpec:
+    """A colour (in [0, 1] if ``bounded``) or a texture of such colours (a dict with a ``type``)."""
+    where = f"{what}.{key}"
+    if isinstance(d.get(key), dict):
+        tex = _texture(d[key], where)
+        for name in ("color0", "color1") if tex.type == "checkerboard" else ():
+            if bool((tex.params[name] > 1).any()):
+                raise SpecError(f"{where}.{name}: must be <= 1 (energy conservation)")
+        return tex
+    r = _color(d.get(key, default), where)
+    if bounded and bool((r > 1).any()):
+        raise SpecError(f"{where}: must be <= 1 (energy conservation), got {r.tolist()}")
+    return r
+
+
+def _albedo_of(x: torch.Tensor | TextureSpec) -> torch.Tensor:
+    """(3,) preview colour of a colour or texture parameter."""
+    return x.mean() if isinstance(x, TextureSpec) else x
+
+
 def _color(x: Any, what: str) -> torch.Tensor:
     if isinstance(x, bool) or not (isinstance(x, int | float) or (isinstance(x, list | tuple) and len(x) == 3)):
         raise SpecError(f"{what}: expected a number or [r, g, b], got {x!r}")
@@ -181,8 +203,15 @@ def _check_keys(d: dict[str, Any], allowed: set[str], what: str) -> None:
 _ROUGH_KEYS = {"alpha", "distribution", "sample_visible"}
 
 
-def _rough(d: dict[str, Any], what: str, out: dict[str, Any]) -> None:
-    out["alpha"] = _number(d.get("alpha", 0.1), f"{what}.alpha", 0.0, 1.0)
+def _rough(d: dict[str, Any], what: str, out: dict[str, Any], alpha_texture: bool = False) -> None:
+    """``alpha`` (a texture too where Mitsuba 3 lets one drive it), ``distribution``, ``sample_visible``."""
+    if isinstance(d.get("alpha"), dict):
+        if not alpha_texture:
+            raise SpecError(f"{what}.alpha: this material's roughness cannot be a texture (Mitsuba 3's "
+                            "roughplastic takes a number); textured alpha: roughconductor, roughdielectric")
+        out["alpha"] = _color_or_texture(d, "alpha", 0.1, what)
+    else:
+        out["alpha"] = _number(d.get("alpha", 0.1), f"{what}.alpha", 0.0, 1.0)
     dist = d.get("distribution", "ggx")
     if dist not in _DISTRIBUTIONS:
         raise SpecError(f"{what}.distribution: {dist!r} is not one of {', '.join(_DISTRIBUTIONS)}")
@@ -209,15 +238,16 @@ def _conductor(d: dict[str, Any], what: str, rough: bool) -> MaterialSpec:
         out["material"] = name
         if name != "none":
             out["eta"], out["k"] = torch.tensor(METALS[name][0]), torch.tensor(METALS[name][1])
-    out["specular_reflectance"] = _color(d.get("specular_reflectance", 1.0), f"{what}.specular_reflectance")
+    out["specular_reflectance"] = _color_or_texture(d, "specular_reflectance", 1.0, what, bounded=False)
     if rough:
-        _rough(d, what, out)
+        _rough(d, what, out, alpha_texture=True)
     if "eta" in out:
         eta, k = out["eta"], out["k"]
         albedo = ((eta - 1) ** 2 + k**2) / ((eta + 1) ** 2 + k**2)
     else:
         albedo = torch.ones(3)
-    return MaterialSpec("roughconductor" if rough else "conductor", out, albedo * out["specular_reflectance"])
+    kind = "roughconductor" if rough else "conductor"
+    return MaterialSpec(kind, out, albedo * _albedo_of(out["specular_reflectance"]))
 
 
 def _dielectric(d: dict[str, Any], what: str, rough: bool) -> MaterialSpec:
@@ -227,7 +257,7 @@ def _dielectric(d: dict[str, Any], what: str, rough: bool) -> MaterialSpec:
         "ext_ior": _ior(d.get("ext_ior", "air"), f"{what}.ext_ior"),
     }
     if rough:
-        _rough(d, what, out)
+        _rough(d, what, out, alpha_texture=True)
     return MaterialSpec("roughdielectric" if rough else "dielectric", out, torch.full((3,), 0.9))
 
 
@@ -236,27 +266,19 @@ def _plastic(d: dict[str, Any], what: str, rough: bool) -> MaterialSpec:
         d, {"diffuse_reflectance", "int_ior", "ext_ior"} | (_ROUGH_KEYS if rough else set()), what
     )
     out: dict[str, Any] = {
-        "diffuse_reflectance": _color(d.get("diffuse_reflectance", 0.5), f"{what}.diffuse_reflectance"),
+        "diffuse_reflectance": _color_or_texture(d, "diffuse_reflectance", 0.5, what),
         "int_ior": _ior(d.get("int_ior", 1.49), f"{what}.int_ior"),
         "ext_ior": _ior(d.get("ext_ior", "air"), f"{what}.ext_ior"),
     }
     if rough:
         _rough(d, what, out)
-    return MaterialSpec("roughplastic" if rough else "plastic", out, out["diffuse_reflectance"])
+    return MaterialSpec("roughplastic" if rough else "plastic", out, _albedo_of(out["diffuse_reflectance"]))
 
 
 def _diffuse(d: dict[str, Any], what: str) -> MaterialSpec:
     _check_keys(d, {"reflectance"}, what)
-    if isinstance(d.get("reflectance"), dict):
-        tex = _texture(d["reflectance"], f"{what}.reflectance")
-        for key in ("color0", "color1") if tex.type == "checkerboard" else ():
-            if bool((tex.params[key] > 1).any()):
-                raise SpecError(f"{what}.reflectance.{key}: must be <= 1 (energy conservation)")
-        return MaterialSpec("diffuse", {"reflectance": tex}, tex.mean())
-    r = _color(d.get("reflectance", 0.5), f"{what}.reflectance")
-    if bool((r > 1).any()):
-        raise SpecError(f"{what}.reflectance: must be <= 1 (energy conservation), got {r.tolist()}")
-    return MaterialSpec("diffuse", {"reflectance": r}, r)
+    r = _color_or_texture(d, "reflectance", 0.5, what)
+    return MaterialSpec("diffuse", {"reflectance": r}, _albedo_of(r))
 
 
 def _mirror(d: dict[str, Any], what: str) -> MaterialSpec:
@@ -357,6 +379,10 @@ def parse_emitter(
     if kind not in allowed:
         raise SpecError(f"{what}.type: {kind!r} is not allowed here; allowed: {', '.join(allowed)}")
     _check_keys(d, _EMITTER_KEYS[kind], what)
+    for key in ("radiance", "intensity", "irradiance"):
+        if isinstance(d.get(key), dict):
+            raise SpecError(f"{what}.{key}: a textured {key} is not supported (a number or [r, g, b]); "
+                            "textures drive material colours and roughness")
     out: dict[str, Any] = {}
     if kind in ("area", "constant"):
         out["radiance"] = _color(d.get("radiance", 1.0), f"{what}.radiance")

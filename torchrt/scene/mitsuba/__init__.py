@@ -31,13 +31,15 @@ what is supported there):
   ``stratified``, ``multijitter``, ``orthogonal``, ``ldsampler``: ``sample_count``, ``seed``);
 - ``<integrator type="path|volpath|direct">`` (``max_depth``);
 - ``<shape type="obj|ply|rectangle|cube|sphere|disk">`` with ``filename``, ``face_normals``,
-  ``center``, ``radius``, ``to_world``, a nested or referenced ``<bsdf>`` and a nested
-  ``<emitter type="area">``;
+  ``flip_tex_coords``, ``center``, ``radius``, ``to_world``, a nested or referenced ``<bsdf>``
+  and a nested ``<emitter type="area">``;
 - ``<bsdf type="diffuse|twosided|conductor|roughconductor|dielectric|roughdielectric|plastic|
-  roughplastic">`` (rough ones with ``distribution`` and ``sample_visible``), a diffuse BSDF's
-  ``reflectance`` also as a nested ``<texture type="checkerboard">`` (``color0``, ``color1``,
-  ``to_uv``) or ``<texture type="bitmap">`` (``filename``, ``raw``, ``filter_type``,
-  ``wrap_mode``, ``to_uv``);
+  roughplastic">`` (rough ones with ``distribution`` and ``sample_visible``); the parameters of
+  ``tables.BSDF_TEXTURED`` (diffuse ``reflectance``, plastic ``diffuse_reflectance``, conductor
+  ``specular_reflectance``, the ``alpha`` of rough conductors and dielectrics) also as a nested
+  ``<texture type="checkerboard">`` (``color0``, ``color1``, ``to_uv``) or
+  ``<texture type="bitmap">`` (``filename``, ``raw``, ``filter_type``, ``wrap_mode``,
+  ``to_uv``), or a ``<ref name="..." id="..."/>`` to a ``<texture id="...">`` at the scene level;
 - ``<emitter type="point|spot|directional|constant|envmap">`` at the top level, ``area`` inside shapes;
 - values ``float``, ``integer``, ``boolean``, ``string``, ``rgb``, scalar ``spectrum``,
   ``point``, ``vector`` and ``transform`` (``lookat``, ``matrix``, ``translate``, ``rotate``,

@@ -13,8 +13,17 @@ import copy
 from typing import Any
 
 from torchrt.scene.mitsuba.context import Context
+from torchrt.scene.mitsuba.errors import names
 from torchrt.scene.mitsuba.parse import Node
-from torchrt.scene.mitsuba.tables import BSDF_DEFAULTS, BSDF_IGNORED, BSDF_PROPS, BSDFS, TEXTURE_PROPS, TEXTURES
+from torchrt.scene.mitsuba.tables import (
+    BSDF_DEFAULTS,
+    BSDF_IGNORED,
+    BSDF_PROPS,
+    BSDF_TEXTURED,
+    BSDFS,
+    TEXTURE_PROPS,
+    TEXTURES,
+)  # fmt: skip
 from torchrt.scene.mitsuba.values import collect, convert_props
 from torchrt.scene.transforms import TransformError, parse_transform
 
@@ -25,18 +34,22 @@ def bsdf(ctx: Context, node: Node) -> dict[str, Any]:
     """The native material dict of a ``<bsdf>`` (registered under its id, if it has one)."""
     ctx.check_attrs(node, ("type", "id", "name"))
     kind = ctx.plugin_type(node, BSDFS)
-    nested = ("bsdf", "ref") if kind == "twosided" else (("texture",) if kind == "diffuse" else ())
+    textured = BSDF_TEXTURED.get(kind, ())
+    nested = ("bsdf", "ref") if kind == "twosided" else (("texture", "ref") if textured else ())
     props, objects = collect(ctx, node, nested)
     out: dict[str, Any] = {"type": kind}
     out.update(copy.deepcopy(BSDF_DEFAULTS.get(kind, {})))
     out.update(convert_props(ctx, node, props, BSDF_PROPS[kind], BSDF_IGNORED.get(kind, ())))
-    for tex in (o for o in objects if o.tag == "texture"):
-        name = ctx.attr(tex, "name")
-        if name != "reflectance":
-            raise ctx.error(tex, f"a texture on '{name}' is not supported; supported: reflectance")
-        if name in props:
-            raise ctx.error(tex, f"'{name}' is given twice (a value and a texture)")
-        out[name] = texture(ctx, tex)
+    if kind != "twosided":
+        for tex in objects:
+            name = ctx.attr(tex, "name")
+            if name not in textured:
+                raise ctx.error(
+                    tex, f"a texture on '{name}' of a {kind} bsdf is not supported; supported: {names(textured)}"
+                )
+            if name in props:
+                raise ctx.error(tex, f"'{name}' is given twice (a value and a texture)")
+            out[name] = copy.deepcopy(ctx.ref(tex, ("texture",))[1]) if tex.tag == "ref" else texture(ctx, tex)
     if kind == "twosided":
         if len(objects) != 1:
             raise ctx.error(
@@ -51,7 +64,10 @@ def bsdf(ctx: Context, node: Node) -> dict[str, Any]:
             raise ctx.error(node, "give either material or eta and k, not both")
         if "material" not in out and "eta" not in out and "k" not in out:
             out["material"] = "none"
-    if "alpha" in out and out["alpha"] < 0:
+    if out.pop("nonlinear", False):
+        message = "nonlinear=true is not supported (torchrt's plastic is the linear model, Mitsuba's default)"
+        raise ctx.error(props["nonlinear"].node, message)
+    if isinstance(out.get("alpha"), int | float) and out["alpha"] < 0:
         raise ctx.error(props["alpha"].node, "alpha must be >= 0")
     ctx.register(node, out)
     return out
@@ -76,6 +92,7 @@ def texture(ctx: Context, node: Node) -> dict[str, Any]:
         except TransformError as exc:
             raise ctx.error(props["to_uv"].node, str(exc)) from None
         out["to_uv"] = m[:3, :3].tolist()
+    ctx.register(node, out)
     return out
 
 

@@ -85,8 +85,8 @@ class Context:
             raise self.error(node, f"duplicate id '{ident}' (first on line {self.ids[ident][1].line})")
         self.ids[ident] = (node.tag, node, value)
 
-    def ref(self, node: Node) -> tuple[str, dict[str, Any]]:
-        """A ``<ref id=".."/>`` to a BSDF defined earlier: its id and its dict."""
+    def ref(self, node: Node, tags: tuple[str, ...] = ("bsdf",)) -> tuple[str, dict[str, Any]]:
+        """A ``<ref id=".."/>`` to an object defined earlier (one of ``tags``): its id and its dict."""
         self.check_attrs(node, ("id", "name"))
         if node.children:
             raise self.error(node, "a ref takes no nested elements")
@@ -96,6 +96,7 @@ class Context:
                 node, f"reference to unknown id '{ident}' (define it before its use); known ids: {names(self.ids)}"
             )
         tag, _, value = self.ids[ident]
-        if tag != "bsdf":
-            raise self.error(node, f"id '{ident}' is a <{tag}>; only references to <bsdf> are supported")
+        if tag not in tags:
+            wanted = " or ".join(f"<{t}>" for t in tags)
+            raise self.error(node, f"id '{ident}' is a <{tag}>; a reference here must name a {wanted}")
         return ident, value

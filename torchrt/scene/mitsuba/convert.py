@@ -13,7 +13,7 @@ import re
 from pathlib import Path
 from typing import Any
 
-from torchrt.scene.mitsuba.bsdfs import bsdf, material_name
+from torchrt.scene.mitsuba.bsdfs import bsdf, material_name, texture
 from torchrt.scene.mitsuba.context import Context
 from torchrt.scene.mitsuba.emitters import emitter
 from torchrt.scene.mitsuba.errors import names
@@ -73,6 +73,10 @@ def scene(ctx: Context, root: Node) -> dict[str, Any]:
             ctx.shapes.append(shape(ctx, child))
         elif child.tag == "emitter":
             ctx.emitters.append(emitter(ctx, child, TOP_EMITTERS))
+        elif child.tag == "texture":
+            if "id" not in child.attrs:
+                raise ctx.error(child, "a texture at the scene level needs an id (a bsdf refers to it with <ref>)")
+            texture(ctx, child)
         else:
             raise ctx.error(child, f"unsupported element at the scene level; supported: {names(SCENE_CHILDREN)}")
 

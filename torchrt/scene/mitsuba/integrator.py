@@ -1,4 +1,7 @@
-"""``<integrator type="path|volpath|direct">``: the native ``render.integrator`` and ``render.max_depth``.
+"""``<integrator type="path|volpath|direct">``: the native ``render`` settings of the scene.
+
+They are ``integrator``, ``max_depth``, ``rr_depth`` and ``hide_emitters`` (Mitsuba's defaults for
+the last two, 5 and false, are torchrt's too).
 
 ``volpath`` renders as ``path`` (torchrt has no participating media); Mitsuba's ``path`` has an unbounded
 ``max_depth`` (-1) unless the file gives one.
@@ -31,3 +34,9 @@ def integrator(ctx: Context, node: Node) -> None:
         ctx.render["max_depth"] = depth
     elif kind != "direct":
         ctx.render["max_depth"] = DEFAULT_MAX_DEPTH
+    if "rr_depth" in values:
+        if values["rr_depth"] < 1:
+            raise ctx.error(props["rr_depth"].node, f"rr_depth {values['rr_depth']} must be >= 1")
+        ctx.render["rr_depth"] = values["rr_depth"]
+    if "hide_emitters" in values:
+        ctx.render["hide_emitters"] = values["hide_emitters"]

@@ -19,7 +19,7 @@ from torchrt.scene.ior import IOR, MITSUBA_IOR_NAMES
 
 PROPERTY_TAGS = ("boolean", "float", "integer", "point", "rgb", "spectrum", "string", "transform", "vector")
 TRANSFORM_OPS = ("lookat", "matrix", "rotate", "scale", "translate")
-SCENE_CHILDREN = ("bsdf", "default", "emitter", "integrator", "sensor", "shape")
+SCENE_CHILDREN = ("bsdf", "default", "emitter", "integrator", "sensor", "shape", "texture")
 
 #: Splits a list of numbers written with commas and/or white space.
 NUMBER_SPLIT = re.compile(r"[,\s]+")
@@ -91,13 +91,13 @@ FILM_IGNORED = (
 )
 SAMPLER_PROPS: Spec = {"sample_count": "int", "seed": "int"}
 SAMPLER_IGNORED = ("jitter", "scramble_type")
-INTEGRATOR_PROPS: Spec = {"max_depth": "int"}
-INTEGRATOR_IGNORED = ("rr_depth", "hide_emitters", "emitter_samples", "bsdf_samples", "samples_per_pass")
+INTEGRATOR_PROPS: Spec = {"max_depth": "int", "rr_depth": "int", "hide_emitters": "bool"}
+INTEGRATOR_IGNORED = ("emitter_samples", "bsdf_samples", "samples_per_pass")
 
 _ROUGH: Spec = {"alpha": "float", "distribution": "str", "sample_visible": "bool"}
-_CONDUCTOR: Spec = {"material": "str", "eta": "color", "k": "color"}
+_CONDUCTOR: Spec = {"material": "str", "eta": "color", "k": "color", "specular_reflectance": "color"}
 _DIELECTRIC: Spec = {"int_ior": "ior", "ext_ior": "ior"}
-_PLASTIC: Spec = {"diffuse_reflectance": "color", "int_ior": "ior", "ext_ior": "ior"}
+_PLASTIC: Spec = {"diffuse_reflectance": "color", "int_ior": "ior", "ext_ior": "ior", "nonlinear": "bool"}
 BSDF_PROPS: dict[str, Spec] = {
     "diffuse": {"reflectance": "color"},
     "twosided": {},
@@ -114,12 +114,22 @@ TEXTURE_PROPS: dict[str, Spec] = {
     "checkerboard": {"color0": "color", "color1": "color", "to_uv": "transform"},
     "bitmap": {"filename": "filename", "raw": "bool", "filter_type": "str", "wrap_mode": "str", "to_uv": "transform"},
 }
-BSDF_IGNORED: dict[str, tuple[str, ...]] = {
-    "plastic": ("nonlinear",),
-    "roughplastic": ("nonlinear",),
+#: Per BSDF, the parameters a nested ``<texture>`` (or a ``<ref>`` to one) may drive, as in Mitsuba 3
+#: (roughplastic's ``alpha`` is a number there, and so here).
+BSDF_TEXTURED: dict[str, tuple[str, ...]] = {
+    "diffuse": ("reflectance",),
+    "plastic": ("diffuse_reflectance",),
+    "roughplastic": ("diffuse_reflectance",),
+    "conductor": ("specular_reflectance",),
+    "roughconductor": ("specular_reflectance", "alpha"),
+    "roughdielectric": ("alpha",),
 }
+BSDF_IGNORED: dict[str, tuple[str, ...]] = {}
 
-_MESH_PROPS: Spec = {"filename": "filename", "face_normals": "bool", "flip_normals": "bool", "to_world": "transform"}
+_MESH_PROPS: Spec = {
+    "filename": "filename", "face_normals": "bool", "flip_normals": "bool", "flip_tex_coords": "bool",
+    "to_world": "transform",
+}  # fmt: skip
 SHAPE_PROPS: dict[str, Spec] = {
     "obj": _MESH_PROPS,
     "ply": _MESH_PROPS,
@@ -128,7 +138,7 @@ SHAPE_PROPS: dict[str, Spec] = {
     "disk": {"flip_normals": "bool", "to_world": "transform"},
     "sphere": {"center": "point", "radius": "float", "flip_normals": "bool", "to_world": "transform"},
 }
-SHAPE_IGNORED = ("flip_tex_coords",)
+SHAPE_IGNORED: tuple[str, ...] = ()
 
 EMITTER_PROPS: dict[str, Spec] = {
     "area": {"radiance": "color"},

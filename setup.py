@@ -1,9 +1,10 @@
-"""Builds the native ray kernel (torchrt/geometry/csrc/rays.cpp) as torchrt/geometry/_rays*.so.
+"""Builds the native kernels: the ray queries (torchrt/geometry/csrc/rays.cpp, as
+torchrt/geometry/_rays*.so) and the denoisers' filters (denoise/csrc/filters.cpp, as denoise/_filters*.so).
 
-Everything else about the package is in pyproject.toml. The library has a C ABI and no Python or
-torch headers; torchrt loads it with ctypes (torchrt/geometry/native.py). The build is optional:
-without a C++ compiler the install still succeeds and torchrt uses the tensor traversal, or
-builds the kernel into its cache at first use.
+Everything else about the package is in pyproject.toml. The libraries have a C ABI and no Python or
+torch headers; they are loaded with ctypes (torchrt/geometry/native.py, denoise/native.py). The
+builds are optional: without a C++ compiler the install still succeeds and the tensor code runs,
+or the kernels are built into the cache at first use.
 """
 
 from __future__ import annotations
@@ -14,15 +15,25 @@ from pathlib import Path
 from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
 
-CSRC = Path("torchrt/geometry/csrc")
-FLAGS: dict[str, object] = {}
-exec((CSRC / "flags.py").read_text(), FLAGS)  # constants only
+#: extension name -> (its csrc folder, the macro that carries its source hash)
+KERNELS = {
+    "torchrt.geometry._rays": (Path("torchrt/geometry/csrc"), "TRT_SOURCE_HASH"),
+    "denoise._filters": (Path("denoise/csrc"), "DN_SOURCE_HASH"),
+}
 
 
-def source_hash() -> str:
-    """The build identity torchrt checks at load time (torchrt.geometry.native.source_hash)."""
-    h = hashlib.sha256((CSRC / str(FLAGS["SOURCE"])).read_bytes())
-    h.update(repr([FLAGS["COMPILE_ARGS"], FLAGS["NATIVE_ARCH_ARGS"], FLAGS["LINK_ARGS"]]).encode())
+def flags(csrc: Path) -> dict[str, object]:
+    """The constants of ``csrc/flags.py``."""
+    scope: dict[str, object] = {}
+    exec((csrc / "flags.py").read_text(), scope)  # constants only
+    return scope
+
+
+def source_hash(csrc: Path) -> str:
+    """The build identity checked at load time (``source_hash`` in torchrt.geometry.native and denoise.native)."""
+    f = flags(csrc)
+    h = hashlib.sha256((csrc / str(f["SOURCE"])).read_bytes())
+    h.update(repr([f["COMPILE_ARGS"], f["NATIVE_ARCH_ARGS"], f["LINK_ARGS"]]).encode())
     return h.hexdigest()[:16]
 
 
@@ -33,24 +44,27 @@ class BuildNative(build_ext):
         """Build ``ext``, first with the host-specific flags."""
         base = list(ext.extra_compile_args)
         try:
-            ext.extra_compile_args = base + list(FLAGS["NATIVE_ARCH_ARGS"])  # type: ignore[call-overload]
+            arch = list(flags(KERNELS[ext.name][0])["NATIVE_ARCH_ARGS"])  # type: ignore[call-overload]
+            ext.extra_compile_args = base + arch
             super().build_extension(ext)
         except Exception:
             ext.extra_compile_args = base
             super().build_extension(ext)
 
 
-setup(
-    ext_modules=[
-        Extension(
-            "torchrt.geometry._rays",
-            sources=[str(CSRC / str(FLAGS["SOURCE"]))],
-            language="c++",
-            extra_compile_args=list(FLAGS["COMPILE_ARGS"]),  # type: ignore[call-overload]
-            extra_link_args=list(FLAGS["LINK_ARGS"]),  # type: ignore[call-overload]
-            define_macros=[("TRT_SOURCE_HASH", f'"{source_hash()}"')],
-            optional=True,
-        )
-    ],
-    cmdclass={"build_ext": BuildNative},
-)
+def extension(name: str) -> Extension:
+    """The optional C++ extension ``name`` of :data:`KERNELS`."""
+    csrc, macro = KERNELS[name]
+    f = flags(csrc)
+    return Extension(
+        name,
+        sources=[str(csrc / str(f["SOURCE"]))],
+        language="c++",
+        extra_compile_args=list(f["COMPILE_ARGS"]),  # type: ignore[call-overload]
+        extra_link_args=list(f["LINK_ARGS"]),  # type: ignore[call-overload]
+        define_macros=[(macro, f'"{source_hash(csrc)}"')],
+        optional=True,
+    )
+
+
+setup(ext_modules=[extension(name) for name in KERNELS], cmdclass={"build_ext": BuildNative})

@@ -93,6 +93,10 @@ def _luminance_terms(
     illumination: torch.Tensor, variance: torch.Tensor, sigma_l: float, lum_eps: float
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Luminance of the input and ``-1 / (sigma_l sqrt(g3x3(Var)) + eps_l)`` of the luminance weight."""
+    from denoise import native
+
+    if illumination.shape[1] == 3 and native.usable(illumination, variance) and not torch.compiler.is_compiling():
+        return native.luminance_terms_native(illumination, variance, sigma_l, lum_eps)
     if illumination.shape[1] == 3:
         lum = luminance(illumination, dim=1, keepdim=True)
     else:
@@ -193,7 +197,7 @@ def atrous_step(
                 g.normal,
                 g.label,
                 g.depth_eps,
-                g.slopes,
+                g.slope_table(),
                 stride,
                 sigma_z * stride,
                 sigma_n,

@@ -26,7 +26,8 @@ surface (Schied et al. 2017, Sec. 4.4, Eqs. 3-4)::
 :func:`edge_aware_average` is the tap loop that the a-trous passes and the spatial variance estimate share: for
 each tap offset it reads strided views of the zero-padded inputs and accumulates ``w * value`` (and
 ``w^2 * variance``), processing the image in bands of rows so that the temporaries of a tap stay in cache
-(1.2-1.5x faster in eager mode on a CPU than whole-image tensors at 720p).
+(1.2-1.5x faster in eager mode on a CPU than whole-image tensors at 720p). On CPU float32 tensors the same sums
+run in the fused kernel of :mod:`denoise.native` (one pass over the image); the tensor loop is the reference.
 
 References:
     C. Schied et al., "Spatiotemporal variance-guided filtering: real-time reconstruction for path-traced global
@@ -76,7 +77,8 @@ class Guides:
         normal: ``(B, 3, H, W)`` unit normals, ``(0, 0, 1)`` on background and where the normal was zero.
         label: ``(B, 1, H, W)`` :data:`SURFACE` or :data:`BACKGROUND`.
         depth_eps: ``(B, 1, H, W)`` the ``eps_z`` of the depth weight.
-        slopes: ``(B, 12, H, W)`` ``|grad z . (dx, dy)|`` for the :data:`DIRECTIONS` of a 5x5 kernel.
+        slopes: ``(B, 12, H, W)`` ``|grad z . (dx, dy)|`` for the :data:`DIRECTIONS` of a 5x5 kernel, or None
+            until the tensor path asks for it (:meth:`slope_table`; the native kernels need none).
     """
 
     depth: torch.Tensor
@@ -84,11 +86,18 @@ class Guides:
     normal: torch.Tensor
     label: torch.Tensor
     depth_eps: torch.Tensor
-    slopes: torch.Tensor
+    slopes: torch.Tensor | None = None
 
     def map(self, fn: Callable[[torch.Tensor], torch.Tensor]) -> Guides:
         """The guides with ``fn`` applied to every tensor (e.g. a crop or a reshape)."""
-        return Guides(*(fn(getattr(self, f.name)) for f in fields(self)))
+        return Guides(*(None if getattr(self, f.name) is None else fn(getattr(self, f.name)) for f in fields(self)))
+
+    def slope_table(self) -> torch.Tensor:
+        """``slopes``, made from the gradient on first use (and kept)."""
+        if self.slopes is None:
+            gx, gy = self.gradient[:, 0:1], self.gradient[:, 1:2]
+            object.__setattr__(self, "slopes", torch.cat([(gx * dx + gy * dy).abs() for dy, dx in DIRECTIONS], dim=1))
+        return self.slopes  # type: ignore[return-value]
 
 
 def pad(x: torch.Tensor, p: int) -> torch.Tensor:
@@ -164,6 +173,10 @@ def make_guides(depth: torch.Tensor, normal: torch.Tensor, depth_eps: float = 1e
         >>> g.label.flatten().tolist(), g.depth.flatten().tolist(), g.normal[0, :, 0, 1].tolist()
         ([1.0, 2.0], [2.0, 0.0], [0.0, 0.0, 1.0])
     """
+    from denoise import native
+
+    if native.usable(depth, normal) and depth.ndim == 4 and normal.shape[1] == 3:
+        return Guides(*native.guides_native(depth, normal, depth_eps))
     dt = depth.dtype if depth.is_floating_point() else torch.float32
     background = ~torch.isfinite(depth)
     z = torch.where(background, torch.zeros((), dtype=dt, device=depth.device), depth.to(dt))
@@ -174,10 +187,8 @@ def make_guides(depth: torch.Tensor, normal: torch.Tensor, depth_eps: float = 1e
     n = torch.where(background | (length < 1e-12), up, n / length.clamp_min(1e-12))
     label = torch.where(background, BACKGROUND, SURFACE).to(dt)
     grad = depth_gradient(z, background)
-    gx, gy = grad[:, 0:1], grad[:, 1:2]
-    slopes = torch.cat([(gx * dx + gy * dy).abs() for dy, dx in DIRECTIONS], dim=1)
     eps = (depth_eps * z.abs()).clamp_min(torch.finfo(dt).tiny)
-    return Guides(z, grad, n, label, eps, slopes)
+    return Guides(z, grad, n, label, eps)
 
 
 def edge_aware_average(
@@ -221,6 +232,13 @@ def edge_aware_average(
     Returns:
         ``(average, filtered_variance)``; the second is None without ``variance``.
     """
+    from denoise import native
+
+    if not torch.compiler.is_compiling() and native.usable(values, guides.depth, variance, lum, neg_inv_l):
+        return native.edge_aware_native(
+            values, guides.depth, guides.gradient, guides.normal, guides.label, guides.depth_eps, taps, center,
+            tap_stride, float(depth_scale), sigma_n, variance, lum, neg_inv_l, active,
+        )  # fmt: skip
     b, c, h, w = values.shape
     reach = max(max(abs(ky), abs(kx)) for ky, kx, _ in taps) * tap_stride
     parts = [values] + [x for x in (variance, lum) if x is not None]
@@ -264,7 +282,7 @@ def edge_aware_average(
             tg, tv = gp[tap], vp[tap]
             k = _DIRECTION_INDEX.get((ky, kx))
             if k is not None:
-                slope = win(guides.slopes[:, k : k + 1])
+                slope = win(guides.slope_table()[:, k : k + 1])
             else:
                 slope = torch.add(win(guides.gradient[:, 0:1]) * kx, win(guides.gradient[:, 1:2]), alpha=ky).abs_()
             # log w = sigma_n log(n.n') - |dz| / (scale |grad z . k| + eps) - |dl| / (sigma_l sqrt(var) + eps_l)

@@ -15,7 +15,7 @@ does (Schied et al. 2017, Sec. 4.2; Falcor's ``SVGFReproject.ps.slang``, ``isRep
 The bilinear weights of the consistent taps are renormalised. A pixel whose consistent taps carry less than
 ``min_weight`` of the bilinear weight (Falcor: 0.01) is *disoccluded*: its history is dropped and its history length
 reset to 0. Falcor's second chance, a 3x3 search for consistent pixels around a failed bilinear footprint, is not
-done here.
+done here. On CPU float32 tensors the same test and average run in one pass in the kernel of :mod:`denoise.native`.
 
 The thresholds are relative rather than Falcor's screen-space-derivative ones (``|z - z'| / (fwidth z + 0.01) < 10``,
 ``distance(n, n') / (fwidth n + 0.01) < 16``): with motion vectors alone (no previous-frame matrices) the previous
@@ -181,6 +181,14 @@ def reproject(
     ):
         if x is not None and tuple(x.shape) != (b, ch, h, w):
             raise ValueError(f"{name} must have shape {[b, ch, h, w]} to match history; got {list(x.shape)}")
+    from denoise import native
+
+    if native.usable(history, history_len, motion, depth, normal, prev_depth, prev_normal):
+        out, ok, length = native.reproject_native(
+            history, history_len, motion, depth, normal, prev_depth, prev_normal, mesh_id, prev_mesh_id,
+            depth_threshold, normal_threshold, min_weight,
+        )  # fmt: skip
+        return Reprojection(out, ok, length)
     dt, dev = history.dtype, history.device
     col, row, weight, inside = bilinear_taps(motion)
     weight = weight.to(dt)

@@ -134,7 +134,10 @@ def test_edge_aware_average_computes_only_active_windows():
     out, _ = edge_aware_average(x, g, taps, 1.0, band_rows=2, active=active)
     assert torch.equal(out[..., 2:, :], x[..., 2:, :])
     assert torch.equal(out[..., :2, :2], x[..., :2, :2]) and torch.equal(out[..., :2, 5:], x[..., :2, 5:])
-    torch.testing.assert_close(out[..., :2, 2:5], full[..., :2, 2:5])
+    torch.testing.assert_close(out[..., active], full[..., active])
+    # between the active pixels of a band: computed (the tensor path's column span) or left as they were (native)
+    span = out[..., :2, 2:5]
+    assert bool(((span - full[..., :2, 2:5]).abs().le(1e-6) | (span == x[..., :2, 2:5])).all())
 
 
 def test_bands_do_not_change_the_result(scene):

@@ -1,0 +1,385 @@
+// Fused edge-aware filter taps and history reprojection for the denoisers (denoise/native.py).
+//
+// Plain C++17 with a C ABI (loaded through ctypes), no Python or torch headers. Every buffer is
+// float32, contiguous, planar (B, C, H, W). The functions compute what the tensor code of
+// denoise/guides.py (edge_aware_average) and denoise/reprojection.py (reproject) computes, in one
+// pass over the image instead of one tensor operation per tap: each output row is accumulated tap
+// by tap in row buffers that stay in the L1 cache, with loops over the row the compiler vectorizes.
+// exp and log are evaluated by the branch-free polynomials below (relative error about 2e-7), which
+// vectorize where the C library's do not.
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <functional>
+#include <thread>
+#include <vector>
+
+#define DN_API extern "C" __attribute__((visibility("default")))
+
+namespace {
+
+constexpr float kExpMin = -80.0f;  // denoise.guides.EXP_MIN
+constexpr int64_t kTile = 256;     // pixels per column tile
+
+inline float bits_to_float(int32_t i) {
+  float f;
+  std::memcpy(&f, &i, sizeof f);
+  return f;
+}
+
+inline int32_t float_to_bits(float f) {
+  int32_t i;
+  std::memcpy(&i, &f, sizeof i);
+  return i;
+}
+
+// exp(x) for x in [kExpMin, 0.5]: 2^n e^r with |r| <= ln2 / 2, a degree-6 polynomial for e^r.
+inline float fast_exp(float x) {
+  x = std::min(std::max(x, kExpMin), 0.5f);
+  // round to nearest by the 1.5 * 2^23 trick (vectorizes where nearbyint does not)
+  const float n = (x * 1.44269504088896341f + 12582912.0f) - 12582912.0f;
+  const float r = (x - n * 0.693145751953125f) - n * 1.42860682030941723212e-6f;
+  float p = 1.0f / 720.0f;
+  p = p * r + 1.0f / 120.0f;
+  p = p * r + 1.0f / 24.0f;
+  p = p * r + 1.0f / 6.0f;
+  p = p * r + 0.5f;
+  p = p * r + 1.0f;
+  p = p * r + 1.0f;
+  return p * bits_to_float((static_cast<int32_t>(n) + 127) << 23);
+}
+
+// log(x) for normal positive x: x = m 2^e with m in [sqrt(1/2), sqrt(2)), log m = 2 atanh(s).
+inline float fast_log(float x) {
+  const int32_t i = float_to_bits(x);
+  int32_t e = ((i >> 23) & 0xff) - 127;
+  float m = bits_to_float((i & 0x007fffff) | 0x3f800000);  // [1, 2)
+  const bool big = m > 1.41421356f;
+  m = big ? m * 0.5f : m;
+  e = big ? e + 1 : e;
+  const float s = (m - 1.0f) / (m + 1.0f);
+  const float s2 = s * s;
+  float p = 1.0f / 9.0f;
+  p = p * s2 + 1.0f / 7.0f;
+  p = p * s2 + 1.0f / 5.0f;
+  p = p * s2 + 1.0f / 3.0f;
+  p = p * s2 + 1.0f;
+  return 2.0f * s * p + static_cast<float>(e) * 0.69314718055994531f;
+}
+
+// Runs fn(row) for rows [0, rows) on up to `threads` threads (the calling one included).
+void parallel_rows(int64_t rows, int threads, const std::function<void(int64_t, int64_t)>& fn) {
+  threads = static_cast<int>(std::max<int64_t>(1, std::min<int64_t>(threads, rows)));
+  if (threads == 1) {
+    fn(0, rows);
+    return;
+  }
+  std::vector<std::thread> pool;
+  const int64_t chunk = (rows + threads - 1) / threads;
+  for (int t = 1; t < threads; ++t) {
+    const int64_t r0 = t * chunk, r1 = std::min(rows, r0 + chunk);
+    if (r0 < r1) pool.emplace_back([&fn, r0, r1] { fn(r0, r1); });
+  }
+  fn(0, std::min(rows, chunk));
+  for (auto& th : pool) th.join();
+}
+
+struct EdgeArgs {
+  const float* values;  // (B, C, H, W)
+  int channels;
+  const float* variance;  // (B, 1, H, W) or null
+  const float* lum;       // (B, 1, H, W) or null
+  const float* neg_inv_l; // (B, 1, H, W), with lum
+  const float* depth;     // (B, 1, H, W)
+  const float* gradient;  // (B, 2, H, W)
+  const float* normal;    // (B, 3, H, W)
+  const float* label;     // (B, 1, H, W)
+  const float* depth_eps; // (B, 1, H, W)
+  const uint8_t* active;  // (B, H, W) or null: pixels to compute (others copy their input)
+  const int32_t* tap_y;
+  const int32_t* tap_x;
+  const float* tap_w;
+  int taps;
+  float center;
+  int stride;
+  float depth_scale;
+  float sigma_n;
+  int B, H, W;
+  float* out;      // (B, C, H, W)
+  float* out_var;  // (B, 1, H, W) or null
+};
+
+// The edge-stopping weight of one tap for pixels [x0, x1) of a row: w[x] = exp(log w_z + log w_n + log w_l),
+// -80 where the labels differ (denoise.guides.edge_aware_average). Branch-free, so it vectorizes.
+template <bool HasLum>
+void tap_weights(const float* __restrict z, const float* __restrict zq, const float* __restrict eps,
+                 const float* __restrict gx, const float* __restrict gy, float kx, float ky, float depth_scale,
+                 const float* __restrict n0, const float* __restrict n1, const float* __restrict n2,
+                 const float* __restrict m0, const float* __restrict m1, const float* __restrict m2,
+                 const float* __restrict lab, const float* __restrict labq, const float* __restrict lp,
+                 const float* __restrict lq, const float* __restrict nil, float sigma_n, int64_t x0, int64_t x1,
+                 float* __restrict w) {
+  for (int64_t x = x0; x < x1; ++x) {
+    const float slope = std::fabs(gx[x] * kx + gy[x] * ky);
+    float e = std::fabs(zq[x] - z[x]) / (eps[x] + slope * depth_scale);
+    const float dot = std::max(m0[x] * n0[x] + m1[x] * n1[x] + m2[x] * n2[x], 1e-30f);
+    e = sigma_n * fast_log(dot) - e;
+    if (HasLum) e += std::fabs(lq[x] - lp[x]) * nil[x];
+    e = labq[x] != lab[x] ? kExpMin : e;
+    w[x] = fast_exp(e);
+  }
+}
+
+inline void add_weighted(float* __restrict acc, const float* __restrict v, const float* __restrict w, float h,
+                         int64_t x0, int64_t x1) {
+  for (int64_t x = x0; x < x1; ++x) acc[x] += v[x] * w[x] * h;
+}
+
+inline void add_weight(float* __restrict acc, const float* __restrict w, float h, int64_t x0, int64_t x1) {
+  for (int64_t x = x0; x < x1; ++x) acc[x] += w[x] * h;
+}
+
+inline void add_weighted_sq(float* __restrict acc, const float* __restrict v, const float* __restrict w, float h2,
+                            int64_t x0, int64_t x1) {
+  for (int64_t x = x0; x < x1; ++x) acc[x] += v[x] * (w[x] * w[x]) * h2;
+}
+
+void edge_aware_rows(const EdgeArgs& a, int64_t row0, int64_t row1) {
+  const int64_t H = a.H, W = a.W, HW = H * W;
+  const int C = a.channels;
+  std::vector<float> acc(static_cast<size_t>(C) * W), vacc(W), wsum(W), wbuf(W);
+  for (int64_t br = row0; br < row1; ++br) {
+    const int64_t b = br / H, y = br % H;
+    const int64_t row = b * HW + y * W;  // offset of (b, y, 0) in a one-channel plane
+    const float* vals = a.values + static_cast<int64_t>(C) * b * HW + y * W;
+    bool any = true;
+    if (a.active) {
+      any = false;
+      for (int64_t x = 0; x < W; ++x) any |= a.active[row + x] != 0;
+    }
+    if (any) {
+      const float* n0 = a.normal + 3 * b * HW + y * W;
+      const float* gx = a.gradient + 2 * b * HW + y * W;
+      for (int c = 0; c < C; ++c)
+        for (int64_t x = 0; x < W; ++x) acc[c * W + x] = vals[c * HW + x] * a.center;
+      for (int64_t x = 0; x < W; ++x) wsum[x] = a.center;
+      if (a.variance)
+        for (int64_t x = 0; x < W; ++x) vacc[x] = a.variance[row + x] * (a.center * a.center);
+      // column tiles keep a tap's inputs and the row's accumulators in the L1 cache; with an active
+      // mask only the runs of active pixels are computed
+      for (int64_t t0 = 0; t0 < W;) {
+        if (a.active) {
+          while (t0 < W && !a.active[row + t0]) ++t0;
+          if (t0 >= W) break;
+        }
+        int64_t t1 = std::min<int64_t>(W, t0 + kTile);
+        if (a.active) {
+          int64_t e = t0;
+          while (e < t1 && a.active[row + e]) ++e;
+          t1 = e;
+        }
+        const int64_t tile_end = t1;
+        for (int k = 0; k < a.taps; ++k) {
+          const int64_t dy = static_cast<int64_t>(a.tap_y[k]) * a.stride;
+          const int64_t dx = static_cast<int64_t>(a.tap_x[k]) * a.stride;
+          const int64_t qy = y + dy;
+          if (qy < 0 || qy >= H) continue;  // outside the image: weight exp(-80), nothing for these sums
+          const int64_t x0 = std::max<int64_t>(t0, -dx), x1 = std::min<int64_t>(t1, W - dx);
+          if (x0 >= x1) continue;
+          const int64_t qrow = b * HW + qy * W + dx;  // q = (b, qy, x + dx)
+          const float* m0 = a.normal + 3 * b * HW + qy * W + dx;
+          const float kx = static_cast<float>(a.tap_x[k]), ky = static_cast<float>(a.tap_y[k]);
+          float* w = wbuf.data();
+          if (a.lum) {
+            tap_weights<true>(a.depth + row, a.depth + qrow, a.depth_eps + row, gx, gx + HW, kx, ky,
+                              a.depth_scale, n0, n0 + HW, n0 + 2 * HW, m0, m0 + HW, m0 + 2 * HW, a.label + row,
+                              a.label + qrow, a.lum + row, a.lum + qrow, a.neg_inv_l + row, a.sigma_n, x0, x1, w);
+          } else {
+            tap_weights<false>(a.depth + row, a.depth + qrow, a.depth_eps + row, gx, gx + HW, kx, ky,
+                               a.depth_scale, n0, n0 + HW, n0 + 2 * HW, m0, m0 + HW, m0 + 2 * HW, a.label + row,
+                               a.label + qrow, nullptr, nullptr, nullptr, a.sigma_n, x0, x1, w);
+          }
+          const float hk = a.tap_w[k];
+          add_weight(wsum.data(), w, hk, x0, x1);
+          const float* valq = a.values + static_cast<int64_t>(C) * b * HW + qy * W + dx;
+          for (int c = 0; c < C; ++c) add_weighted(acc.data() + c * W, valq + c * HW, w, hk, x0, x1);
+          if (a.variance) add_weighted_sq(vacc.data(), a.variance + qrow, w, hk * hk, x0, x1);
+        }
+        t0 = tile_end;
+      }
+    }
+    for (int c = 0; c < C; ++c) {
+      float* o = a.out + static_cast<int64_t>(C) * b * HW + c * HW + y * W;
+      for (int64_t x = 0; x < W; ++x) {
+        const bool on = any && (!a.active || a.active[row + x]);
+        o[x] = on ? acc[c * W + x] / wsum[x] : vals[c * HW + x];
+      }
+    }
+    if (a.out_var && a.variance) {
+      for (int64_t x = 0; x < W; ++x) {
+        const bool on = any && (!a.active || a.active[row + x]);
+        a.out_var[row + x] = on ? vacc[x] / (wsum[x] * wsum[x]) : a.variance[row + x];
+      }
+    }
+  }
+}
+
+}  // namespace
+
+DN_API int dn_version() { return 1; }
+
+DN_API const char* dn_source_hash() {
+#ifdef DN_SOURCE_HASH
+  return DN_SOURCE_HASH;
+#else
+  return "";
+#endif
+}
+
+// The weighted average of denoise.guides.edge_aware_average over all B * H rows.
+DN_API void dn_edge_aware(const float* values, int channels, const float* variance, const float* lum,
+                   const float* neg_inv_l, const float* depth, const float* gradient, const float* normal,
+                   const float* label, const float* depth_eps, const uint8_t* active, const int32_t* tap_y,
+                   const int32_t* tap_x, const float* tap_w, int taps, float center, int stride,
+                   float depth_scale, float sigma_n, int B, int H, int W, float* out, float* out_var,
+                   int threads) {
+  const EdgeArgs a{values, channels, variance, lum,    neg_inv_l, depth,   gradient,    normal,
+                   label,  depth_eps, active,  tap_y,  tap_x,     tap_w,   taps,        center,
+                   stride, depth_scale, sigma_n, B,    H,         W,       out,         out_var};
+  parallel_rows(static_cast<int64_t>(B) * H, threads,
+                [&a](int64_t r0, int64_t r1) { edge_aware_rows(a, r0, r1); });
+}
+
+// denoise.reprojection.reproject: the four bilinear taps of every pixel read back along the motion
+// vectors, each tested for depth, normal, background and mesh-id consistency; the C history
+// channels and the history length averaged over the consistent taps.
+// denoise.filters._luminance_terms for 3-channel images: the luminance and
+// -1 / (sigma_l sqrt(g3x3(Var)) + eps_l), g3x3 the binomial 1-2-1 blur with clamped borders.
+DN_API void dn_luminance_terms(const float* illum, const float* variance, int B, int H, int W, float sigma_l,
+                               float lum_eps, float* lum, float* neg_inv_l, int threads) {
+  const int64_t HW = static_cast<int64_t>(H) * W;
+  parallel_rows(static_cast<int64_t>(B) * H, threads, [&](int64_t r0, int64_t r1) {
+    for (int64_t br = r0; br < r1; ++br) {
+      const int64_t b = br / H, y = br % H;
+      const float* v = variance + b * HW;
+      const int64_t ys[3] = {std::max<int64_t>(y - 1, 0), y, std::min<int64_t>(y + 1, H - 1)};
+      const float wy[3] = {0.25f, 0.5f, 0.25f};
+      const float* c = illum + 3 * b * HW + y * W;
+      for (int64_t x = 0; x < W; ++x) {
+        lum[b * HW + y * W + x] = 0.2126f * c[x] + 0.7152f * c[x + HW] + 0.0722f * c[x + 2 * HW];
+        const int64_t xs[3] = {std::max<int64_t>(x - 1, 0), x, std::min<int64_t>(x + 1, W - 1)};
+        float g = 0.0f;
+        for (int i = 0; i < 3; ++i)
+          for (int j = 0; j < 3; ++j) g += wy[i] * wy[j] * v[ys[i] * W + xs[j]];
+        neg_inv_l[b * HW + y * W + x] = -1.0f / (sigma_l * std::sqrt(g) + lum_eps);
+      }
+    }
+  });
+}
+
+// denoise.guides.make_guides without the slope table: depth (0 on background), the one-sided depth
+// gradient of smaller magnitude per axis, unit normals ((0, 0, 1) on background and zero normals),
+// the surface/background label and eps_z = max(depth_eps |z|, FLT_MIN).
+DN_API void dn_guides(const float* depth_in, const float* normal_in, int B, int H, int W, float depth_eps,
+                      float* depth, float* gradient, float* normal, float* label, float* eps, int threads) {
+  const int64_t HW = static_cast<int64_t>(H) * W;
+  auto bg_at = [&](int64_t i) { return !std::isfinite(depth_in[i]); };
+  parallel_rows(static_cast<int64_t>(B) * H, threads, [&](int64_t r0, int64_t r1) {
+    for (int64_t br = r0; br < r1; ++br) {
+      const int64_t b = br / H, y = br % H;
+      for (int64_t x = 0; x < W; ++x) {
+        const int64_t p = b * HW + y * W + x;
+        const bool bg = bg_at(p);
+        const float z = bg ? 0.0f : depth_in[p];
+        depth[p] = z;
+        label[p] = bg ? 2.0f : 1.0f;
+        eps[p] = std::max(depth_eps * std::fabs(z), 1.17549435e-38f);
+        const float* n = normal_in + 3 * b * HW + y * W + x;
+        const float len = std::sqrt(n[0] * n[0] + n[HW] * n[HW] + n[2 * HW] * n[2 * HW]);
+        float* o = normal + 3 * b * HW + y * W + x;
+        const bool up = bg || len < 1e-12f;
+        const float inv = 1.0f / std::max(len, 1e-12f);
+        o[0] = up ? 0.0f : n[0] * inv;
+        o[HW] = up ? 0.0f : n[HW] * inv;
+        o[2 * HW] = up ? 1.0f : n[2 * HW] * inv;
+        for (int axis = 0; axis < 2; ++axis) {
+          const int64_t step = axis == 0 ? 1 : W;
+          const bool has_f = axis == 0 ? x + 1 < W : y + 1 < H;
+          const bool has_b = axis == 0 ? x > 0 : y > 0;
+          const bool ok_f = !bg && has_f && !bg_at(p + step);
+          const bool ok_b = !bg && has_b && !bg_at(p - step);
+          const float d_f = ok_f ? depth_in[p + step] - z : 0.0f;
+          const float d_b = ok_b ? z - depth_in[p - step] : 0.0f;
+          float g = 0.0f;
+          if (ok_f && ok_b) g = std::fabs(d_f) <= std::fabs(d_b) ? d_f : d_b;
+          else if (ok_f) g = d_f;
+          else if (ok_b) g = d_b;
+          gradient[2 * b * HW + axis * HW + y * W + x] = g;
+        }
+      }
+    }
+  });
+}
+
+DN_API void dn_reproject(const float* history, int channels, const float* history_len, const float* motion,
+                  const float* depth, const float* normal, const float* prev_depth, const float* prev_normal,
+                  const float* mesh_id, const float* prev_mesh_id, int B, int H, int W,
+                  float depth_threshold, float normal_threshold, float min_weight, float* out,
+                  float* out_len, uint8_t* valid, int threads) {
+  const int64_t HW = static_cast<int64_t>(H) * W;
+  const int C = channels;
+  auto unit = [](const float* n, int64_t i, int64_t hw, float v[3]) {
+    const float a = n[i], b = n[i + hw], c = n[i + 2 * hw];
+    const float len = std::max(std::sqrt(a * a + b * b + c * c), 1e-12f);
+    v[0] = a / len, v[1] = b / len, v[2] = c / len;
+  };
+  parallel_rows(static_cast<int64_t>(B) * H, threads, [&](int64_t r0, int64_t r1) {
+    std::vector<float> acc(C + 1);
+    for (int64_t br = r0; br < r1; ++br) {
+      const int64_t b = br / H, y = br % H;
+      for (int64_t x = 0; x < W; ++x) {
+        const int64_t p = b * HW + y * W + x;
+        const float zc = depth[p];
+        const bool bg = std::isinf(zc) && zc > 0;
+        const float z = bg ? 0.0f : zc;
+        float n[3];
+        unit(normal + 3 * b * HW, y * W + x, HW, n);
+        const float px = static_cast<float>(x) + 0.5f + motion[2 * b * HW + y * W + x] - 0.5f;
+        const float py = static_cast<float>(y) + 0.5f + motion[2 * b * HW + HW + y * W + x] - 0.5f;
+        const float fx = std::floor(px), fy = std::floor(py);
+        const float ax = px - fx, ay = py - fy;
+        const int64_t x0 = static_cast<int64_t>(fx), y0 = static_cast<int64_t>(fy);
+        std::fill(acc.begin(), acc.end(), 0.0f);
+        float wsum = 0.0f;
+        for (int k = 0; k < 4; ++k) {
+          const int64_t qx = x0 + (k & 1), qy = y0 + (k >> 1);
+          if (qx < 0 || qx >= W || qy < 0 || qy >= H) continue;
+          const float wt = ((k & 1) ? ax : 1.0f - ax) * ((k >> 1) ? ay : 1.0f - ay);
+          const int64_t q = b * HW + qy * W + qx;
+          const float zq0 = prev_depth[q];
+          const bool bgq = std::isinf(zq0) && zq0 > 0;
+          bool ok;
+          if (bg || bgq) {
+            ok = bg && bgq;
+          } else {
+            const float rel = std::fabs(z - zq0) / std::max(std::fabs(z), 1.17549435e-38f);
+            float m[3];
+            unit(prev_normal + 3 * b * HW, qy * W + qx, HW, m);
+            ok = rel < depth_threshold && (n[0] * m[0] + n[1] * m[1] + n[2] * m[2]) > normal_threshold;
+          }
+          if (ok && mesh_id && prev_mesh_id) ok = mesh_id[p] == prev_mesh_id[q];
+          if (!ok) continue;
+          for (int c = 0; c < C; ++c) acc[c] += history[C * b * HW + c * HW + qy * W + qx] * wt;
+          acc[C] += history_len[q] * wt;
+          wsum += wt;
+        }
+        const bool v = wsum > min_weight;
+        const float inv = v ? 1.0f / std::max(wsum, min_weight) : 0.0f;
+        for (int c = 0; c < C; ++c) out[C * b * HW + c * HW + y * W + x] = v ? acc[c] * inv : 0.0f;
+        out_len[p] = v ? acc[C] * inv : 0.0f;
+        valid[p] = v ? 1 : 0;
+      }
+    }
+  });
+}

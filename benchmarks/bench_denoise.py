@@ -4,8 +4,10 @@ Run: ``python benchmarks/bench_denoise.py [--sizes 256x256 1280x720] [--threads 
 Prints a markdown table. Times are the best of ``--repeats`` runs after a warm-up call (the first call of a compiled
 function, reported separately, includes ``torch.compile``). "a-trous filter" is the 5 passes alone on given guides
 and variance; "svgf" is a whole frame of the pipeline (demodulation, reprojection, accumulation, variance with its
-spatial fallback where the history is short, 5 passes) on a panning sequence in steady state; "oidn" is
-``pyoidn.denoise`` (colour + albedo + normal, HDR) and uses OIDN's own thread pool, not torch's.
+spatial fallback where the history is short, 5 passes) on a panning sequence in steady state, with the fused
+native kernels (``denoise/native.py``, the default on CPU float32) and with the tensor code alone
+(``DENOISE_NATIVE=0``); its stages are timed separately (``--stages``). "oidn" is ``pyoidn.denoise`` (colour +
+albedo + normal, HDR) and uses OIDN's own thread pool, not torch's. The ratio column divides by OIDN high's time.
 """
 
 from __future__ import annotations
@@ -71,6 +73,42 @@ def frame(t: int, h: int, w: int, velocity: float = 2.0, seed: int = 0) -> dict[
     }
 
 
+def svgf_stages(frames: list[dict[str, torch.Tensor]], params: SVGFParams) -> dict[str, float]:
+    """Seconds per stage of one steady-state SVGF frame (the best of the last frames), by timing the functions
+    ``denoise.svgf`` calls."""
+    import importlib
+
+    module = importlib.import_module("denoise.svgf")
+    names = ("demodulate_frame", "make_guides", "luminance_moments", "reproject", "accumulate", "estimate_variance",
+             "atrous_step", "remodulate_frame")  # fmt: skip
+    original = {n: getattr(module, n) for n in names}
+    spent = dict.fromkeys(names, 0.0)
+
+    def timed(name: str, fn: Callable) -> Callable:
+        def call(*a: object, **k: object) -> object:
+            t0 = time.perf_counter()
+            out = fn(*a, **k)
+            spent[name] += time.perf_counter() - t0
+            return out
+
+        return call
+
+    _, state = module.svgf(frames[0], None, params)
+    for fr in frames[1:4]:
+        _, state = module.svgf(fr, state, params)
+    try:
+        for n in names:
+            setattr(module, n, timed(n, original[n]))
+        count = 0
+        for fr in frames[4:]:
+            _, state = module.svgf(fr, state, params)
+            count += 1
+    finally:
+        for n in names:
+            setattr(module, n, original[n])
+    return {n: spent[n] / count for n in names}
+
+
 def best_of(fn: Callable[[], object], repeats: int) -> float:
     best = float("inf")
     for _ in range(repeats):
@@ -92,6 +130,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-compile", action="store_true")
+    ap.add_argument("--stages", action="store_true", help="time each stage of an SVGF frame (native kernels)")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -116,7 +155,11 @@ def main() -> None:
             row("a-trous filter, 5 passes, torch.compile", size, t, first)
         m = make_method("atrous")
         row("atrous method (spatial variance + 5 passes), eager", size, best_of(lambda: m(f), args.repeats))
-        for compiled in (False, True) if not args.no_compile else (False,):
+        variants = [("native kernels", "1", False), ("tensor code, eager", "0", False)]
+        if not args.no_compile:
+            variants.append(("tensor code, torch.compile", "0", True))
+        for label, flag, compiled in variants:
+            os.environ["DENOISE_NATIVE"] = flag
             params = SVGFParams(compile=compiled)
             _, state = svgf(frames[0], None, params)
             for fr in frames[1:4]:  # reach steady state (history >= 4 away from disocclusions)
@@ -126,7 +169,11 @@ def main() -> None:
                 t0 = time.perf_counter()
                 _, state = svgf(fr, state, params)
                 times.append(time.perf_counter() - t0)
-            row(f"svgf, steady state, {'torch.compile' if compiled else 'eager'}", size, min(times))
+            row(f"svgf, steady state, {label}", size, min(times))
+            if args.stages and flag == "1":
+                for stage, seconds in svgf_stages(frames, params).items():
+                    row(f"  svgf stage: {stage}", size, seconds)
+        os.environ["DENOISE_NATIVE"] = "1"
         try:
             import pyoidn  # noqa: F401
         except ImportError:

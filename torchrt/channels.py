@@ -154,6 +154,14 @@ class RenderOutput(Mapping[str, torch.Tensor]):
         return f"RenderOutput({', '.join(self._channels)}; {tuple(shape[2:])})"
 
 
+def _all_finite(x: torch.Tensor) -> bool:
+    """Whether every value of ``x`` is finite: one sum (NaN and inf propagate into it), and the elementwise test
+    only when the sum is not finite (a NaN or inf, or an overflow of the sum itself)."""
+    if bool(torch.isfinite(x.sum())):
+        return True
+    return bool(torch.isfinite(x).all())
+
+
 def check_frame(frame: Frame, required: Iterable[str] = ("color",)) -> tuple[int, int, int]:
     """Validate a frame against the channel contract and return its ``(B, H, W)``.
 
@@ -218,11 +226,12 @@ def check_frame(frame: Frame, required: Iterable[str] = ("color",)) -> tuple[int
         if x.device != ref.device:
             raise ValueError(f"channel {name!r} is on {x.device} but {ref_name!r} is on {ref.device}")
     for name in _FINITE:
-        if name in frame and frame[name].is_floating_point() and not bool(torch.isfinite(frame[name]).all()):
+        if name in frame and frame[name].is_floating_point() and not _all_finite(frame[name]):
             raise ValueError(f"channel {name!r} has non-finite values (NaN or inf)")
     if "depth" in frame:
         z = frame["depth"]
-        if bool(torch.isnan(z).any()) or bool(torch.isneginf(z).any()):
+        low = z.min() if z.numel() else torch.zeros(())  # NaN if any value is NaN, -inf if any is -inf
+        if bool(torch.isnan(low)) or bool(torch.isneginf(low)):
             raise ValueError("channel 'depth' has NaN or -inf values (use +inf where nothing is hit)")
     if "position" in frame:
         bad = ~torch.isfinite(frame["position"]).all(dim=1, keepdim=True)

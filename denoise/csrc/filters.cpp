@@ -14,6 +14,9 @@
 #include <functional>
 #include <thread>
 #include <vector>
+#if defined(__SSE__)
+#include <xmmintrin.h>
+#endif
 
 #define DN_API extern "C" __attribute__((visibility("default")))
 
@@ -21,6 +24,7 @@ namespace {
 
 constexpr float kExpMin = -80.0f;  // denoise.guides.EXP_MIN
 constexpr int64_t kTile = 256;     // pixels per column tile
+const float kWeightMin = std::exp(kExpMin);
 
 inline float bits_to_float(int32_t i) {
   float f;
@@ -112,7 +116,9 @@ struct EdgeArgs {
 
 // The edge-stopping weight of one tap for pixels [x0, x1) of a row: w[x] = exp(log w_z + log w_n + log w_l),
 // -80 where the labels differ (denoise.guides.edge_aware_average). Branch-free, so it vectorizes.
-template <bool HasLum>
+// Squarings >= 0: sigma_n = 2^Squarings, and w_n = dot^sigma_n by repeated squaring (no log; tiny powers
+// flush to zero, see FlushDenormals) times exp of the other terms; -1: the general exp(sigma_n log dot).
+template <bool HasLum, int Squarings>
 void tap_weights(const float* __restrict z, const float* __restrict zq, const float* __restrict eps,
                  const float* __restrict gx, const float* __restrict gy, float kx, float ky, float depth_scale,
                  const float* __restrict n0, const float* __restrict n1, const float* __restrict n2,
@@ -122,14 +128,32 @@ void tap_weights(const float* __restrict z, const float* __restrict zq, const fl
                  float* __restrict w) {
   for (int64_t x = x0; x < x1; ++x) {
     const float slope = std::fabs(gx[x] * kx + gy[x] * ky);
+    // e: minus the log of the depth and luminance weights
     float e = std::fabs(zq[x] - z[x]) / (eps[x] + slope * depth_scale);
     const float dot = std::max(m0[x] * n0[x] + m1[x] * n1[x] + m2[x] * n2[x], 1e-30f);
-    e = sigma_n * fast_log(dot) - e;
-    if (HasLum) e += std::fabs(lq[x] - lp[x]) * nil[x];
-    e = labq[x] != lab[x] ? kExpMin : e;
-    w[x] = fast_exp(e);
+    if (HasLum) e -= std::fabs(lq[x] - lp[x]) * nil[x];
+    const bool same = labq[x] == lab[x];
+    if (Squarings >= 0) {
+      float p = std::min(dot, 1.0f);
+      for (int i = 0; i < Squarings; ++i) p *= p;
+      const float v = fast_exp(-e) * p;
+      w[x] = same ? std::max(v, kWeightMin) : kWeightMin;
+    } else {
+      const float v = sigma_n * fast_log(dot) - e;
+      w[x] = fast_exp(same ? v : kExpMin);
+    }
   }
 }
+
+// Flush-to-zero and denormals-are-zero for the calling thread while it lives (x86): the products of
+// repeated squaring fall far below FLT_MIN, where denormal arithmetic is slow.
+struct FlushDenormals {
+#if defined(__SSE__)
+  unsigned saved = _mm_getcsr();
+  FlushDenormals() { _mm_setcsr(saved | 0x8040); }
+  ~FlushDenormals() { _mm_setcsr(saved); }
+#endif
+};
 
 inline void add_weighted(float* __restrict acc, const float* __restrict v, const float* __restrict w, float h,
                          int64_t x0, int64_t x1) {
@@ -146,8 +170,10 @@ inline void add_weighted_sq(float* __restrict acc, const float* __restrict v, co
 }
 
 void edge_aware_rows(const EdgeArgs& a, int64_t row0, int64_t row1) {
+  const FlushDenormals ftz;
   const int64_t H = a.H, W = a.W, HW = H * W;
   const int C = a.channels;
+  const int squarings = a.sigma_n == 128.0f ? 7 : -1;  // the paper's sigma_n has the fast path
   std::vector<float> acc(static_cast<size_t>(C) * W), vacc(W), wsum(W), wbuf(W);
   for (int64_t br = row0; br < row1; ++br) {
     const int64_t b = br / H, y = br % H;
@@ -191,12 +217,21 @@ void edge_aware_rows(const EdgeArgs& a, int64_t row0, int64_t row1) {
           const float* m0 = a.normal + 3 * b * HW + qy * W + dx;
           const float kx = static_cast<float>(a.tap_x[k]), ky = static_cast<float>(a.tap_y[k]);
           float* w = wbuf.data();
-          if (a.lum) {
-            tap_weights<true>(a.depth + row, a.depth + qrow, a.depth_eps + row, gx, gx + HW, kx, ky,
+          if (a.lum && squarings == 7) {
+            tap_weights<true, 7>(a.depth + row, a.depth + qrow, a.depth_eps + row, gx, gx + HW, kx, ky,
+                                 a.depth_scale, n0, n0 + HW, n0 + 2 * HW, m0, m0 + HW, m0 + 2 * HW, a.label + row,
+                                 a.label + qrow, a.lum + row, a.lum + qrow, a.neg_inv_l + row, a.sigma_n, x0, x1,
+                                 w);
+          } else if (squarings == 7) {
+            tap_weights<false, 7>(a.depth + row, a.depth + qrow, a.depth_eps + row, gx, gx + HW, kx, ky,
+                                  a.depth_scale, n0, n0 + HW, n0 + 2 * HW, m0, m0 + HW, m0 + 2 * HW, a.label + row,
+                                  a.label + qrow, nullptr, nullptr, nullptr, a.sigma_n, x0, x1, w);
+          } else if (a.lum) {
+            tap_weights<true, -1>(a.depth + row, a.depth + qrow, a.depth_eps + row, gx, gx + HW, kx, ky,
                               a.depth_scale, n0, n0 + HW, n0 + 2 * HW, m0, m0 + HW, m0 + 2 * HW, a.label + row,
                               a.label + qrow, a.lum + row, a.lum + qrow, a.neg_inv_l + row, a.sigma_n, x0, x1, w);
           } else {
-            tap_weights<false>(a.depth + row, a.depth + qrow, a.depth_eps + row, gx, gx + HW, kx, ky,
+            tap_weights<false, -1>(a.depth + row, a.depth + qrow, a.depth_eps + row, gx, gx + HW, kx, ky,
                                a.depth_scale, n0, n0 + HW, n0 + 2 * HW, m0, m0 + HW, m0 + 2 * HW, a.label + row,
                                a.label + qrow, nullptr, nullptr, nullptr, a.sigma_n, x0, x1, w);
           }
@@ -251,9 +286,6 @@ DN_API void dn_edge_aware(const float* values, int channels, const float* varian
                 [&a](int64_t r0, int64_t r1) { edge_aware_rows(a, r0, r1); });
 }
 
-// denoise.reprojection.reproject: the four bilinear taps of every pixel read back along the motion
-// vectors, each tested for depth, normal, background and mesh-id consistency; the C history
-// channels and the history length averaged over the consistent taps.
 // denoise.filters._luminance_terms for 3-channel images: the luminance and
 // -1 / (sigma_l sqrt(g3x3(Var)) + eps_l), g3x3 the binomial 1-2-1 blur with clamped borders.
 DN_API void dn_luminance_terms(const float* illum, const float* variance, int B, int H, int W, float sigma_l,
@@ -322,63 +354,90 @@ DN_API void dn_guides(const float* depth_in, const float* normal_in, int B, int 
   });
 }
 
+// denoise.reprojection.reproject: the four bilinear taps of every pixel read back along the motion
+// vectors, each tested for depth, normal, background and mesh-id consistency; the C history
+// channels and the history length averaged over the consistent taps. Row by row, tap by tap, in
+// loops over the row that vectorize (with gathers for the previous frame's values).
 DN_API void dn_reproject(const float* history, int channels, const float* history_len, const float* motion,
-                  const float* depth, const float* normal, const float* prev_depth, const float* prev_normal,
-                  const float* mesh_id, const float* prev_mesh_id, int B, int H, int W,
-                  float depth_threshold, float normal_threshold, float min_weight, float* out,
-                  float* out_len, uint8_t* valid, int threads) {
+                         const float* depth, const float* normal, const float* prev_depth, const float* prev_normal,
+                         const float* mesh_id, const float* prev_mesh_id, int B, int H, int W,
+                         float depth_threshold, float normal_threshold, float min_weight, float* out,
+                         float* out_len, uint8_t* valid, int threads) {
   const int64_t HW = static_cast<int64_t>(H) * W;
   const int C = channels;
-  auto unit = [](const float* n, int64_t i, int64_t hw, float v[3]) {
-    const float a = n[i], b = n[i + hw], c = n[i + 2 * hw];
-    const float len = std::max(std::sqrt(a * a + b * b + c * c), 1e-12f);
-    v[0] = a / len, v[1] = b / len, v[2] = c / len;
-  };
+  const bool use_ids = mesh_id != nullptr && prev_mesh_id != nullptr;
   parallel_rows(static_cast<int64_t>(B) * H, threads, [&](int64_t r0, int64_t r1) {
-    std::vector<float> acc(C + 1);
+    std::vector<float> z(W), n0(W), n1(W), n2(W), ax(W), ay(W), wsum(W), acc(static_cast<size_t>(C + 1) * W);
+    std::vector<float> wk(4 * static_cast<size_t>(W));
+    std::vector<int32_t> x0(W), y0(W), qi(4 * static_cast<size_t>(W));
+    std::vector<uint8_t> bg(W);
     for (int64_t br = r0; br < r1; ++br) {
       const int64_t b = br / H, y = br % H;
+      const int64_t row = b * HW + y * W;
+      const float* mx = motion + 2 * b * HW + y * W;
+      const float* my = mx + HW;
+      const float* nr = normal + 3 * b * HW + y * W;
+      const float* pz = prev_depth + b * HW;
+      const float* pn = prev_normal + 3 * b * HW;
+      const float* pid = use_ids ? prev_mesh_id + b * HW : nullptr;
       for (int64_t x = 0; x < W; ++x) {
-        const int64_t p = b * HW + y * W + x;
-        const float zc = depth[p];
-        const bool bg = std::isinf(zc) && zc > 0;
-        const float z = bg ? 0.0f : zc;
-        float n[3];
-        unit(normal + 3 * b * HW, y * W + x, HW, n);
-        const float px = static_cast<float>(x) + 0.5f + motion[2 * b * HW + y * W + x] - 0.5f;
-        const float py = static_cast<float>(y) + 0.5f + motion[2 * b * HW + HW + y * W + x] - 0.5f;
+        const float zc = depth[row + x];
+        const bool is_bg = std::isinf(zc) && zc > 0;
+        bg[x] = is_bg;
+        z[x] = is_bg ? 0.0f : zc;
+        const float a0 = nr[x], a1 = nr[x + HW], a2 = nr[x + 2 * HW];
+        const float inv = 1.0f / std::max(std::sqrt(a0 * a0 + a1 * a1 + a2 * a2), 1e-12f);
+        n0[x] = a0 * inv, n1[x] = a1 * inv, n2[x] = a2 * inv;
+        // the continuous previous position in units where pixel centres are integers
+        const float px = static_cast<float>(x) + 0.5f + mx[x] - 0.5f;
+        const float py = static_cast<float>(y) + 0.5f + my[x] - 0.5f;
         const float fx = std::floor(px), fy = std::floor(py);
-        const float ax = px - fx, ay = py - fy;
-        const int64_t x0 = static_cast<int64_t>(fx), y0 = static_cast<int64_t>(fy);
-        std::fill(acc.begin(), acc.end(), 0.0f);
-        float wsum = 0.0f;
-        for (int k = 0; k < 4; ++k) {
-          const int64_t qx = x0 + (k & 1), qy = y0 + (k >> 1);
-          if (qx < 0 || qx >= W || qy < 0 || qy >= H) continue;
-          const float wt = ((k & 1) ? ax : 1.0f - ax) * ((k >> 1) ? ay : 1.0f - ay);
-          const int64_t q = b * HW + qy * W + qx;
-          const float zq0 = prev_depth[q];
-          const bool bgq = std::isinf(zq0) && zq0 > 0;
-          bool ok;
-          if (bg || bgq) {
-            ok = bg && bgq;
-          } else {
-            const float rel = std::fabs(z - zq0) / std::max(std::fabs(z), 1.17549435e-38f);
-            float m[3];
-            unit(prev_normal + 3 * b * HW, qy * W + qx, HW, m);
-            ok = rel < depth_threshold && (n[0] * m[0] + n[1] * m[1] + n[2] * m[2]) > normal_threshold;
-          }
-          if (ok && mesh_id && prev_mesh_id) ok = mesh_id[p] == prev_mesh_id[q];
-          if (!ok) continue;
-          for (int c = 0; c < C; ++c) acc[c] += history[C * b * HW + c * HW + qy * W + qx] * wt;
-          acc[C] += history_len[q] * wt;
-          wsum += wt;
+        ax[x] = px - fx, ay[x] = py - fy;
+        x0[x] = static_cast<int32_t>(std::max(std::min(fx, 1e9f), -1e9f));
+        y0[x] = static_cast<int32_t>(std::max(std::min(fy, 1e9f), -1e9f));
+        wsum[x] = 0.0f;
+      }
+      for (int k = 0; k < 4; ++k) {
+        const int32_t ox = k & 1, oy = k >> 1;
+        float* w = wk.data() + k * W;
+        int32_t* q = qi.data() + k * W;
+        for (int64_t x = 0; x < W; ++x) {
+          const int32_t qx = x0[x] + ox, qy = y0[x] + oy;
+          const bool inside = qx >= 0 && qx < W && qy >= 0 && qy < H;
+          const int32_t i = inside ? qy * W + qx : 0;
+          q[x] = i;
+          const float zq = pz[i];
+          const bool bgq = std::isinf(zq) && zq > 0;
+          const float m0 = pn[i], m1 = pn[i + HW], m2 = pn[i + 2 * HW];
+          const float inv = 1.0f / std::max(std::sqrt(m0 * m0 + m1 * m1 + m2 * m2), 1e-12f);
+          const float dot = (n0[x] * m0 + n1[x] * m1 + n2[x] * m2) * inv;
+          const float rel = std::fabs(z[x] - (bgq ? 0.0f : zq)) / std::max(std::fabs(z[x]), 1.17549435e-38f);
+          const bool surface_ok = rel < depth_threshold && dot > normal_threshold;
+          bool ok = inside && ((bg[x] || bgq) ? (bg[x] && bgq) : surface_ok);
+          if (use_ids) ok = ok && mesh_id[row + x] == pid[i];
+          const float wt = (ox ? ax[x] : 1.0f - ax[x]) * (oy ? ay[x] : 1.0f - ay[x]);
+          w[x] = ok ? wt : 0.0f;
+          wsum[x] += w[x];
         }
-        const bool v = wsum > min_weight;
-        const float inv = v ? 1.0f / std::max(wsum, min_weight) : 0.0f;
-        for (int c = 0; c < C; ++c) out[C * b * HW + c * HW + y * W + x] = v ? acc[c] * inv : 0.0f;
-        out_len[p] = v ? acc[C] * inv : 0.0f;
-        valid[p] = v ? 1 : 0;
+      }
+      for (int c = 0; c <= C; ++c) {
+        const float* src = c < C ? history + (static_cast<int64_t>(C) * b + c) * HW : history_len + b * HW;
+        float* dst = acc.data() + c * W;
+        for (int64_t x = 0; x < W; ++x) dst[x] = 0.0f;
+        for (int k = 0; k < 4; ++k) {
+          const float* w = wk.data() + k * W;
+          const int32_t* q = qi.data() + k * W;
+          for (int64_t x = 0; x < W; ++x) dst[x] += src[q[x]] * w[x];
+        }
+      }
+      for (int64_t x = 0; x < W; ++x) valid[row + x] = wsum[x] > min_weight ? 1 : 0;
+      for (int c = 0; c <= C; ++c) {
+        float* dst = c < C ? out + (static_cast<int64_t>(C) * b + c) * HW + y * W : out_len + row;
+        const float* src = acc.data() + c * W;
+        for (int64_t x = 0; x < W; ++x) {
+          const bool v = wsum[x] > min_weight;
+          dst[x] = v ? src[x] / std::max(wsum[x], min_weight) : 0.0f;
+        }
       }
     }
   });

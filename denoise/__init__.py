@@ -8,14 +8,30 @@ per module:
 
 - :mod:`denoise.reprojection`: backward reprojection by motion vectors with per-tap consistency tests;
 - :mod:`denoise.variance`: temporal accumulation of colour and luminance moments, the variance estimate;
+- :mod:`denoise.gradients`: history rejection where the shading changed (after A-SVGF, Schied et al. 2018);
 - :mod:`denoise.guides` and :mod:`denoise.filters`: edge-stopping weights, the a-trous wavelet filter and a
   variance-driven joint bilateral filter;
+- :mod:`denoise.native`: the fused CPU kernels behind the tap sums, guides and reprojection (the tensor code
+  stays the reference and the path for other devices);
 - :mod:`denoise.svgf`: the SVGF pipeline as a pure function with explicit state (Schied et al. 2017);
 - :mod:`denoise.baselines`: the methods of the study behind one interface, by name (:data:`METHODS`);
 - :mod:`denoise.metrics`: relMSE, PSNR, SSIM, HDR-FLIP and a temporal stability error.
 """
 
-from denoise.baselines import METHODS, OIDN, SVGF, Atrous, Bilateral, Method, Noisy, Temporal, make_method, run
+from denoise.baselines import (
+    ASVGF,
+    METHODS,
+    OIDN,
+    SVGF,
+    Atrous,
+    Bilateral,
+    Method,
+    Noisy,
+    Temporal,
+    TemporalOIDN,
+    make_method,
+    run,
+)
 from denoise.filters import (
     atrous,
     atrous_step,
@@ -25,6 +41,7 @@ from denoise.filters import (
     variance_bilateral,
     variance_sigma,
 )
+from denoise.gradients import gradient_alpha, history_rejection
 from denoise.guides import Guides, make_guides
 from denoise.metrics import flip, psnr, relmse, ssim, temporal_error, to_srgb
 from denoise.reprojection import Reprojection, bilinear_taps, pixel_centers, reproject, warp
@@ -41,6 +58,7 @@ from denoise.variance import (
 from torchrt.channels import CHANNELS, Frame, check_frame, demodulate, demodulate_frame, remodulate, remodulate_frame
 
 __all__ = [
+    "ASVGF",
     "CHANNELS",
     "METHODS",
     "OIDN",
@@ -55,6 +73,7 @@ __all__ = [
     "SVGFParams",
     "SVGFState",
     "Temporal",
+    "TemporalOIDN",
     "accumulate",
     "atrous",
     "atrous_step",
@@ -66,6 +85,8 @@ __all__ = [
     "demodulate_frame",
     "estimate_variance",
     "flip",
+    "gradient_alpha",
+    "history_rejection",
     "joint_bilateral",
     "luminance",
     "luminance_moments",

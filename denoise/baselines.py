@@ -14,7 +14,10 @@ name                    what it does
 ``"atrous"``            SVGF's a-trous passes on each frame alone, with the spatial (7x7) variance estimate
 ``"bilateral"``         SEED's variance-driven joint bilateral cleanup on each frame alone
 ``"svgf"``              the full SVGF pipeline (:func:`denoise.svgf.svgf`)
+``"asvgf"``             SVGF with history rejection from temporal gradients (:mod:`denoise.gradients`)
 ``"oidn"``              Intel Open Image Denoise per frame (``pyoidn``: colour, albedo, normal, HDR)
+``"temporal_oidn"``     temporal-then-spatial: SVGF's reprojected accumulation (with gradient rejection) feeding
+                        OIDN with the albedo and normal guides
 ======================  ==========================================================================================
 
 References:
@@ -38,6 +41,7 @@ from denoise.variance import accumulate, luminance_moments, spatial_variance
 from torchrt.channels import LUMINANCE_WEIGHTS, Frame, check_frame, demodulate_frame, remodulate_frame
 
 __all__ = [
+    "ASVGF",
     "METHODS",
     "OIDN",
     "SVGF",
@@ -46,6 +50,7 @@ __all__ = [
     "Method",
     "Noisy",
     "Temporal",
+    "TemporalOIDN",
     "make_method",
     "run",
 ]
@@ -308,13 +313,58 @@ class OIDN:
         return torch.stack(outs).to(color.dtype)
 
 
+class ASVGF(SVGF):
+    """SVGF with A-SVGF-style history rejection (:mod:`denoise.gradients`); other parameters the paper's."""
+
+    name = "asvgf"
+
+    def __init__(self, params: SVGFParams | None = None) -> None:
+        super().__init__(SVGFParams(reject_gradients=True) if params is None else params)
+
+
+class TemporalOIDN:
+    """Temporal, then spatial: SVGF's accumulated colour denoised by OIDN with the frame's albedo and normal.
+
+    SVGF's reprojected accumulation of the demodulated colour runs without its a-trous passes; its output is
+    remodulated and handed to OIDN. The temporal half removes most of the variance and keeps frames consistent;
+    OIDN removes the rest and the residual flicker of the history's restarts. Gradient rejection is on by default,
+    so that OIDN sees the current shading where it changed.
+
+    Args:
+        alpha: smallest colour blend weight of the accumulation (SVGF's 0.2).
+        reject_gradients: history rejection from temporal gradients.
+        quality: OIDN's quality (``"high"``, ``"balanced"``, ``"fast"``).
+    """
+
+    name = "temporal_oidn"
+
+    def __init__(self, alpha: float = 0.2, reject_gradients: bool = True, quality: str = "high") -> None:
+        self.params = SVGFParams(alpha_color=alpha, iterations=0, feedback_iteration=0,
+                                 reject_gradients=reject_gradients)  # fmt: skip
+        self.oidn = OIDN(quality=quality)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new sequence."""
+        self._state: SVGFState | None = None
+
+    def __call__(self, frame: Frame) -> torch.Tensor:
+        """Accumulate ``frame`` into the history, then denoise the accumulated colour with OIDN."""
+        if self._state is not None and self._state.illumination.shape[-2:] != frame["color"].shape[-2:]:
+            self._state = None
+        accumulated, self._state = svgf(frame, self._state, self.params)
+        return self.oidn({**frame, "color": accumulated})
+
+
 METHODS: dict[str, Callable[..., Method]] = {
     "noisy": Noisy,
     "temporal": Temporal,
     "atrous": Atrous,
     "bilateral": Bilateral,
     "svgf": SVGF,
+    "asvgf": ASVGF,
     "oidn": OIDN,
+    "temporal_oidn": TemporalOIDN,
 }
 
 
@@ -327,10 +377,10 @@ def make_method(name: str, **options: object) -> Method:
     Example:
         >>> make_method("svgf").name
         'svgf'
-        >>> make_method("nlm")
+        >>> make_method("nlm")  # doctest: +ELLIPSIS
         Traceback (most recent call last):
         ...
-        ValueError: unknown denoising method 'nlm'; available: noisy, temporal, atrous, bilateral, svgf, oidn
+        ValueError: unknown denoising method 'nlm'; available: noisy, temporal, atrous, bilateral, svgf, asvgf, ...
     """
     if name not in METHODS:
         raise ValueError(f"unknown denoising method {name!r}; available: {', '.join(METHODS)}")

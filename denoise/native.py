@@ -229,7 +229,10 @@ def reproject_native(
 def luminance_terms_native(
     illumination: torch.Tensor, variance: torch.Tensor, sigma_l: float, lum_eps: float
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """:func:`denoise.filters._luminance_terms` of a 3-channel image: ``(lum, -1 / (sigma_l sqrt(g3x3 Var) + eps_l))``."""
+    """The luminance terms of the a-trous weights of a 3-channel image (as ``denoise.filters`` makes them).
+
+    Returns ``(lum, -1 / (sigma_l sqrt(g3x3 Var) + eps_l))``.
+    """
     lib = library()
     assert lib is not None
     b, _, h, w = illumination.shape

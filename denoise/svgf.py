@@ -5,7 +5,8 @@ One call of :func:`svgf` denoises one frame (Schied et al. 2017, Fig. 2):
 1. *Demodulate*: subtract the emission of the first hit, divide by the albedo (:mod:`torchrt.channels`).
 2. *Reproject* the previous colour history and moments along the motion vectors, testing each bilinear tap for
    depth, normal and mesh-id consistency (:mod:`denoise.reprojection`).
-3. *Accumulate* colour and luminance moments temporally (exponential moving average) (:mod:`denoise.variance`).
+3. *Accumulate* colour and luminance moments temporally (exponential moving average) (:mod:`denoise.variance`);
+   with ``reject_gradients`` the blend weight rises where the shading changed (:mod:`denoise.gradients`).
 4. *Estimate the variance*: temporal from the moments, spatial (7x7) while the history is shorter than 4 frames.
 5. *Filter*: ``iterations`` a-trous passes at strides 1, 2, 4, ... with variance-guided edge stopping
    (:mod:`denoise.filters`). The output of pass ``feedback_iteration`` (the first, as in the paper) becomes the next
@@ -29,10 +30,11 @@ from dataclasses import dataclass
 import torch
 
 from denoise.filters import atrous_step
+from denoise.gradients import gradient_alpha, history_rejection
 from denoise.guides import make_guides
 from denoise.reprojection import reproject
-from denoise.variance import accumulate, estimate_variance, luminance_moments
-from torchrt.channels import Frame, check_frame, demodulate_frame, remodulate_frame
+from denoise.variance import accumulate, estimate_variance, luminance_moments, temporal_variance
+from torchrt.channels import Frame, check_frame, demodulate_frame, luminance, remodulate_frame
 
 __all__ = ["SVGFParams", "SVGFState", "svgf"]
 
@@ -59,6 +61,10 @@ class SVGFParams:
             :mod:`denoise.reprojection`).
         normal_threshold: smallest normal dot product of a consistent reprojection tap (ours).
         albedo_eps: albedo below which a channel is not demodulated (ours).
+        reject_gradients: drop history where the shading changed (:mod:`denoise.gradients`, after A-SVGF;
+            ours, off in the paper's SVGF).
+        gradient_radius: window radius of the change estimate (2: 5x5).
+        gradient_k: noise threshold of the change estimate, in standard deviations.
         compile: run the a-trous passes through ``torch.compile``; None reads ``DENOISE_COMPILE``.
     """
 
@@ -77,6 +83,9 @@ class SVGFParams:
     depth_threshold: float = 0.1
     normal_threshold: float = 0.9
     albedo_eps: float = 1e-3
+    reject_gradients: bool = False
+    gradient_radius: int = 2
+    gradient_k: float = 2.0
     compile: bool | None = None
 
     def __post_init__(self) -> None:
@@ -93,8 +102,8 @@ class SVGFParams:
         for name in ("sigma_z", "sigma_l", "lum_eps", "depth_eps", "max_history"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
-        if self.sigma_n < 0 or self.variance_radius < 0:
-            raise ValueError("sigma_n and variance_radius must be >= 0")
+        if self.sigma_n < 0 or self.variance_radius < 0 or self.gradient_radius < 0 or self.gradient_k < 0:
+            raise ValueError("sigma_n, variance_radius, gradient_radius and gradient_k must be >= 0")
 
     @classmethod
     def falcor(cls, **overrides: object) -> SVGFParams:
@@ -188,9 +197,13 @@ def svgf(
         )
         hist_c, hist_m, hist_len = rp.history[:, :3], rp.history[:, 3:], rp.history_len
 
-    color, moments, n = accumulate(
-        illum, moments, hist_c, hist_m, hist_len, p.alpha_color, p.alpha_moments, p.max_history
-    )
+    alpha_c: float | torch.Tensor = p.alpha_color
+    alpha_m: float | torch.Tensor = p.alpha_moments
+    if p.reject_gradients and state is not None:
+        lam = history_rejection(moments[:, :1], luminance(hist_c, dim=1, keepdim=True), temporal_variance(hist_m),
+                                rp.valid, p.gradient_radius, p.gradient_k)  # fmt: skip
+        alpha_c, alpha_m = gradient_alpha(p.alpha_color, lam), gradient_alpha(p.alpha_moments, lam)
+    color, moments, n = accumulate(illum, moments, hist_c, hist_m, hist_len, alpha_c, alpha_m, p.max_history)
     variance = estimate_variance(moments, n, guides, p.min_history, p.variance_radius, p.sigma_z, p.sigma_n)
 
     x, history = color, color

@@ -62,8 +62,8 @@ def accumulate(
     history_color: torch.Tensor,
     history_moments: torch.Tensor,
     history_len: torch.Tensor,
-    alpha_color: float = 0.2,
-    alpha_moments: float = 0.2,
+    alpha_color: float | torch.Tensor = 0.2,
+    alpha_moments: float | torch.Tensor = 0.2,
     max_history: float = 32.0,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Blend a new frame into its reprojected history (exponential moving average).
@@ -74,8 +74,9 @@ def accumulate(
         history_color: ``(B, C, H, W)`` reprojected colour history.
         history_moments: ``(B, 2, H, W)`` reprojected moments.
         history_len: ``(B, 1, H, W)`` reprojected history length, 0 where disoccluded (the history is then unused).
-        alpha_color: smallest colour blend weight (paper 0.2, Falcor 0.05).
-        alpha_moments: smallest moments blend weight (paper and Falcor 0.2).
+        alpha_color: smallest colour blend weight (paper 0.2, Falcor 0.05), or a ``(B, 1, H, W)`` tensor of them
+            (A-SVGF's per-pixel weights, :mod:`denoise.gradients`).
+        alpha_moments: smallest moments blend weight (paper and Falcor 0.2), or a tensor like ``alpha_color``.
         max_history: cap of the history length (Falcor 32); it only bounds the stored count, since
             ``1 / n < alpha`` long before.
 
@@ -93,8 +94,8 @@ def accumulate(
     """
     n = (history_len + 1).clamp_max(max_history)
     inv = 1.0 / n
-    a_c = inv.clamp_min(alpha_color).to(color.dtype)
-    a_m = inv.clamp_min(alpha_moments).to(moments.dtype)
+    a_c = torch.maximum(inv, torch.as_tensor(alpha_color, dtype=inv.dtype, device=inv.device)).to(color.dtype)
+    a_m = torch.maximum(inv, torch.as_tensor(alpha_moments, dtype=inv.dtype, device=inv.device)).to(moments.dtype)
     fresh = history_len <= 0
     one = torch.ones((), dtype=color.dtype, device=color.device)
     a_c, a_m = torch.where(fresh, one, a_c), torch.where(fresh, one, a_m)

@@ -7,7 +7,7 @@ from denoise import METHODS, OIDN, make_method, relmse, run
 
 
 def test_registry_names():
-    assert list(METHODS) == ["noisy", "temporal", "atrous", "bilateral", "svgf", "oidn"]
+    assert list(METHODS) == ["noisy", "temporal", "atrous", "bilateral", "svgf", "asvgf", "oidn", "temporal_oidn"]
 
 
 def test_unknown_method_lists_the_names():

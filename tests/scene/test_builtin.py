@@ -43,3 +43,44 @@ def test_animated_textured_scene_has_varying_albedo_and_motion():
     assert float(values.max() - values.min()) > 0.4  # the checkerboard, not one colour
     assert float(out["motion"].abs().max()) > 0.1  # the camera moves between frames
     assert not torch.equal(a.camera.world_from_camera, b.camera.world_from_camera)
+
+
+def test_scenes_dir_prefers_the_packaged_copy_and_falls_back_to_the_source_tree(tmp_path):
+    from torchrt.scene.data import SOURCE_SCENES, scenes_dir
+
+    packaged, source = tmp_path / "torchrt" / "_scenes", tmp_path / "scenes"
+    source.mkdir()
+    assert scenes_dir(packaged, source) == source
+    packaged.mkdir(parents=True)
+    assert scenes_dir(packaged, source) == packaged
+    assert scenes_dir(tmp_path / "a", tmp_path / "b") == tmp_path / "a"  # neither: name where an install puts them
+    assert (SOURCE_SCENES / "cornell_box.json").is_file()
+
+
+def test_a_built_package_carries_the_scenes_and_finds_them_without_the_source_tree(tmp_path):
+    """What a non-editable ``pip install .`` gets: setup.py's build_py copies scenes/ to torchrt/_scenes."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    build = tmp_path / "build"
+    build.mkdir()
+    cmd = [sys.executable, "setup.py", "-q", "egg_info", "--egg-base", str(build),
+           "build_py", "--build-lib", str(build)]  # fmt: skip
+    done = subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+    assert (build / "torchrt" / "_scenes" / "cornell_box.json").is_file()
+    assert (build / "torchrt" / "_scenes" / "meshes" / "bunny.obj").is_file()
+    probe = ("import torchrt.scene.builtin as b, torchrt.scene.demo as d; "
+             "s = b.load_builtin('glossy_envmap', resolution=(8, 6)); "
+             "print(b.SCENES_DIR); print(d.BUNNY_PATH.is_file()); print(','.join(b.builtin_names())); "
+             "print(s.num_triangles)")  # fmt: skip
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"} | {"PYTHONPATH": str(build)}
+    done = subprocess.run([sys.executable, "-c", probe], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          timeout=120, check=False)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    where, bunny, names, triangles = done.stdout.split()
+    assert Path(where) == build / "torchrt" / "_scenes"
+    assert bunny == "True" and "cornell_box" in names.split(",") and int(triangles) > 27_000

@@ -1,5 +1,8 @@
 """Built-in scenes: the files in ``scenes/`` by name, and generated ones (``many_lights``).
 
+The files are found through :func:`torchrt.scene.data.scenes_dir`: the copy inside an installed
+wheel, else the source tree's ``scenes/``.
+
 ``torchrt render cornell_box`` and ``load_builtin("many_lights", count=1000)`` both go through
 here; every scene is documented in scenes/README.md.
 """
@@ -7,18 +10,18 @@ here; every scene is documented in scenes/README.md.
 from __future__ import annotations
 
 import math
-from pathlib import Path
 from typing import Any
 
 import torch
 
 from torchrt.sampling.hashing import hash_uniform
+from torchrt.scene.data import scenes_dir
 from torchrt.scene.loader import load_scene
 from torchrt.scene.scene import Scene, SceneError
 
 __all__ = ["SCENES_DIR", "builtin_names", "load_builtin", "many_lights", "synthetic_sky"]
 
-SCENES_DIR = Path(__file__).resolve().parents[2] / "scenes"
+SCENES_DIR = scenes_dir()
 GENERATED = ("many_lights",)
 
 

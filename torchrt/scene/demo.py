@@ -8,11 +8,12 @@ from pathlib import Path
 import torch
 
 from torchrt.camera import PerspectiveCamera
+from torchrt.scene.data import scenes_dir
 from torchrt.scene.scene import Scene
 
 __all__ = ["BUNNY_PATH", "demo_scene", "mesh_scene"]
 
-BUNNY_PATH = Path(__file__).resolve().parents[2] / "scenes" / "meshes" / "bunny.obj"
+BUNNY_PATH = scenes_dir() / "meshes" / "bunny.obj"
 
 
 def demo_scene(width: int = 512, height: int = 384, device: str = "cpu") -> Scene:

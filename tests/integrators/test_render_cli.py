@@ -213,3 +213,171 @@ def test_demo_is_a_lit_path_traced_scene():
     sky = out["mesh_id"][0, 0] < 0
     sky_color = color[:, sky].median(1).values  # the constant sky (edge pixels average in some geometry)
     torch.testing.assert_close(sky_color, torch.tensor([0.25, 0.3, 0.4]), rtol=1e-5, atol=1e-6)
+
+
+TINY = ["--spp", "1", "--resolution", "8x6", "-q"]
+
+
+def test_a_render_without_output_writes_scene_name_exr_here(tmp_path, monkeypatch, capsys):
+    from torchrt import __version__
+    from torchrt.io.exr import read_exr, read_exr_metadata
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["render", "demo", *TINY, "--max-depth", "3", "--rr-depth", "2"]) == 0
+    assert capsys.readouterr().out == ""  # --quiet: no summary line
+    channels, meta = read_exr(tmp_path / "demo.exr"), read_exr_metadata(tmp_path / "demo.exr")
+    assert channels["color"].shape == (1, 3, 6, 8)
+    assert meta["max_depth"] == 3 and meta["rr_depth"] == 2 and meta["light_sampler"] == "power"
+    assert meta["strategy"] == "mis" and meta["clamp"] == "none" and meta["torchrt_version"] == __version__
+    cornell = Path(__file__).resolve().parents[2] / "scenes" / "cornell_box.json"
+    assert main(["render", str(cornell), *TINY, "--clamp", "2.5", "--integrator", "direct"]) == 0
+    meta = read_exr_metadata(tmp_path / "cornell_box.exr")
+    assert meta["max_depth"] == 2 and meta["clamp"] == 2.5 and meta["integrator"] == "direct"
+    assert main(["render", "demo", *TINY, "--png", "p.png"]) == 0  # a preview only: no EXR besides
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cornell_box.exr", "demo.exr", "p.png"]
+
+
+def _no_render(*args, **kwargs):
+    raise AssertionError("the render started before the options were checked")
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--png", "x.jpg"], "--png x.jpg: the preview must be a .png"),
+        (["-o", "x.tif"], "output must be .exr or .png"),
+        (["--exposure", "nan"], "--exposure nan: expected a finite number"),
+        (["--spp", "0"], "--spp 0: expected an integer >= 1"),
+        (["--threads", "0"], "--threads 0: expected an integer >= 1"),
+        (["--rr-depth", "0"], "--rr-depth 0: expected an integer >= 1"),
+        (["--max-depth", "0"], "--max-depth 0: expected an integer >= 1, or -1"),
+        (["--clamp", "-1"], "--clamp -1.0: expected a finite number > 0"),
+        (["--target", "inf"], "--target inf: expected a finite number > 0"),
+        (["--resolution", "0x8"], "width and height must be in 1..65536"),
+        (["--resolution", "100000x8"], "width and height must be in 1..65536"),
+        (["--set", "=3"], "expected key.path=value"),
+        (["--frames", "a:b", "-o", "d"], "expected A:B, A: or N"),
+        (["--integrator", "ao", "--max-depth", "3"], "--max-depth: the 'ao' integrator has no such option"),
+        (["--integrator", "direct", "--rr-depth", "3"], "--rr-depth: the 'direct' integrator has no such option"),
+        (["--ray-address", "1.2.3.4:1"], "--ray-address needs --backend ray"),
+    ],
+)
+def test_every_option_is_checked_before_the_scene_is_loaded(argv, message, monkeypatch, capsys):
+    import torchrt.cli as cli
+    import torchrt.rendering
+
+    monkeypatch.setattr(cli, "_load", _no_render)
+    monkeypatch.setattr(torchrt.rendering, "render", _no_render)
+    assert main(["render", "demo", *argv]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_an_unknown_png_channel_is_a_usage_error_before_rendering(monkeypatch, capsys):
+    import torchrt.cli as cli
+
+    monkeypatch.setattr(cli, "_load", _no_render)
+    with pytest.raises(SystemExit) as stop:
+        main(["render", "demo", "--png", "x.png", "--png-channel", "colour"])
+    assert stop.value.code == 2 and "invalid choice: 'colour'" in capsys.readouterr().err
+
+
+def test_the_scene_integrator_is_checked_against_the_flags_before_the_render(monkeypatch, capsys):
+    import torchrt.rendering
+
+    monkeypatch.setattr(torchrt.rendering, "render", _no_render)
+    assert main(["render", "ao_bunny", "--max-depth", "3"]) == 2  # ao_bunny's file asks for the ao integrator
+    assert "--max-depth: the 'ao' integrator has no such option" in capsys.readouterr().err
+
+
+def test_exposure_brightens_a_png_output(tmp_path):
+    from PIL import Image
+
+    means = []
+    for ev in ("0", "2"):
+        png = tmp_path / f"ev{ev}.png"
+        assert main(["render", "demo", *TINY, "--integrator", "eyelight", "-o", str(png), "--exposure", ev]) == 0
+        import numpy as np
+
+        means.append(float(np.asarray(Image.open(png).convert("RGB"), dtype=np.float64).mean()))
+    assert means[1] > 1.3 * means[0]
+
+
+def test_non_finite_pixels_are_reported_and_written_as_zero(tmp_path, monkeypatch, capsys):
+    import torchrt.rendering
+    from torchrt.io.exr import read_exr, read_exr_metadata
+
+    real = torchrt.rendering.render
+
+    def nan_render(*args, **kwargs):
+        out = real(*args, **kwargs)
+        color = out["color"].clone()
+        color[0, 1, 2, 3] = float("nan")
+        color[0, :, 0, 0] = float("inf")
+        return RenderOutput({**dict(out.items()), "color": color})
+
+    monkeypatch.setattr(torchrt.rendering, "render", nan_render)
+    exr = tmp_path / "x.exr"
+    assert main(["render", "demo", *TINY, "-o", str(exr), "--png", str(tmp_path / "x.png")]) == 0
+    err = capsys.readouterr().err
+    assert "non-finite values (NaN or inf) in 2 of 48 pixels (color 2); written as 0" in err
+    color = read_exr(exr)["color"]
+    assert bool(torch.isfinite(color).all()) and float(color[0, 1, 2, 3]) == 0 and float(color[0, :, 0, 0].sum()) == 0
+    assert read_exr_metadata(exr)["nonfinite_pixels"] == 2
+    assert (tmp_path / "x.png").is_file()
+
+
+def test_replace_non_finite_keeps_the_contract_infinities():
+    from torchrt.cli import replace_non_finite
+
+    depth = torch.tensor([[[[1.0, float("inf"), float("nan")]]]])
+    position = torch.tensor([[[[0.0, float("inf"), 0.0]]] * 3])
+    fixed, bad = replace_non_finite({"depth": depth, "position": position})
+    assert bad == {"depth": 1}  # +inf depth and the position behind it mean "nothing hit"
+    assert fixed["depth"][0, 0, 0].tolist() == [1.0, float("inf"), 0.0]
+
+
+def test_hide_emitters_threads_and_adaptive_spp_reach_the_render(tmp_path, capsys):
+    from torchrt.io.exr import read_exr, read_exr_metadata
+
+    before = torch.get_num_threads()
+    try:
+        shown, hidden = tmp_path / "shown.exr", tmp_path / "hidden.exr"
+        assert main(["render", "demo", *TINY, "-o", str(shown), "--threads", "1"]) == 0
+        assert torch.get_num_threads() == 1
+        assert main(["render", "demo", *TINY, "-o", str(hidden), "--hide-emitters"]) == 0
+    finally:
+        torch.set_num_threads(before)
+    sky = read_exr(shown)["mesh_id"][0, 0] < 0
+    assert float(read_exr(shown)["color"][0][:, sky].min()) > 0.2  # the constant sky
+    assert float(read_exr(hidden)["color"][0][:, sky].abs().max()) == 0
+    assert read_exr_metadata(hidden)["hide_emitters"] == "True"
+    adaptive = tmp_path / "adaptive.exr"
+    assert main(["render", "demo", "--resolution", "8x6", "-o", str(adaptive), "--adaptive", "quality",
+                 "--max-spp", "8", "--target", "1e-9"]) == 0  # fmt: skip
+    assert "spp (adaptive, mean)" in capsys.readouterr().out
+    meta = read_exr_metadata(adaptive)
+    assert meta["adaptive"] == "quality" and meta["spp_max"] == 8 and 4 <= meta["spp_mean"] <= 8
+
+
+def test_version_and_help_lists_come_from_the_registries(capsys):
+    import argparse
+
+    from torchrt import __version__
+    from torchrt.cli import build_parser
+    from torchrt.integrators import integrator_names
+    from torchrt.rendering import SAMPLERS
+    from torchrt.study.registry import LESSONS
+
+    with pytest.raises(SystemExit) as stop:
+        main(["--version"])
+    assert stop.value.code == 0 and capsys.readouterr().out.strip() == f"torchrt {__version__}"
+    parser = build_parser()
+    subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices
+    for name, sub in subs.items():
+        for action in sub._actions:
+            assert action.help, f"torchrt {name} {action.option_strings or action.dest} has no help"
+    render_help, study_help = subs["render"].format_help(), subs["study"].format_help()
+    assert all(n in render_help for n in (*integrator_names(), *SAMPLERS))
+    assert "NaN or infinite are counted" in " ".join(render_help.split())
+    assert all(f"{lesson}," in study_help or f"{lesson})" in study_help for lesson in LESSONS)
+    assert "about 3 minutes" in study_help

@@ -57,3 +57,13 @@ def test_cli_frames_writes_one_exr_per_frame(tmp_path, capsys):
     assert "has frames [0, 32)" in capsys.readouterr().err
     assert main(["render", SCENE, "--frames", "0:1", "-o", str(tmp_path / "x.exr")]) == 2
     assert main(["render", SCENE, "--frames", "0:1", "-o", str(out), "--ray-address", "1.2.3.4:6379"]) == 2
+
+
+def test_cli_frames_take_a_builtin_scene_name(tmp_path, capsys):
+    out = tmp_path / "frames"
+    assert main(["render", "animated_room", "--frames", "4", "--spp", "1", "--resolution", "8x6", "--max-depth", "2",
+                 "-o", str(out), "-q"]) == 0  # fmt: skip
+    assert [p.name for p in out.glob("*.exr")] == ["frame_0004.exr"]
+    assert capsys.readouterr().out == ""
+    assert main(["render", "demo", "--frames", "0:1", "-o", str(out)]) == 2
+    assert "--frames needs a scene file" in capsys.readouterr().err

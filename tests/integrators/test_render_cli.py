@@ -381,3 +381,17 @@ def test_version_and_help_lists_come_from_the_registries(capsys):
     assert "NaN or infinite are counted" in " ".join(render_help.split())
     assert all(f"{lesson}," in study_help or f"{lesson})" in study_help for lesson in LESSONS)
     assert "about 3 minutes" in study_help
+
+
+def test_a_film_that_cannot_fit_is_refused_before_allocating(capsys):
+    from torchrt.rendering.render import FILM_BYTES_PER_PIXEL, check_film_fits
+    from torchrt.scene.loader import load_scene
+
+    scene = load_scene({"camera": {"type": "perspective", "resolution": [65536, 65536]}, "shapes": [{"type": "sphere"}]})
+    with pytest.raises(ValueError, match=r"a 65536x65536 render needs about 8192 GiB for its film"):
+        render(scene, spp=1)
+    check_film_fits(100, 100, "cpu", available=100 * 100 * FILM_BYTES_PER_PIXEL)  # exactly fits
+    with pytest.raises(ValueError, match="needs about"):
+        check_film_fits(100, 101, "cpu", available=100 * 100 * FILM_BYTES_PER_PIXEL)
+    assert main(["render", "demo", "--resolution", "65536x65536", "-q"]) == 2
+    assert "render needs about" in capsys.readouterr().err

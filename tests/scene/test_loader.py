@@ -131,7 +131,11 @@ def test_mesh_file_relative_to_scene(tmp_path):
         ('{"render": {"sampler": "magic"}}', r"render\.sampler: unknown sampler 'magic'"),
         (
             '{"camera": {"type": "perspective", "resolution": [0, 10]}}',
-            r"camera\.resolution\[0\]: expected an integer >= 1",
+            r"camera\.resolution\[0\]: expected an integer in \[1, 65536\], got 0",
+        ),
+        (
+            '{"camera": {"type": "perspective", "resolution": [16, 100000000000000000000]}}',
+            r"camera\.resolution\[1\]: expected an integer in \[1, 65536\]",
         ),
     ],
 )

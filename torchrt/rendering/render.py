@@ -22,7 +22,12 @@ from torchrt.rendering.settings import RenderSettings
 from torchrt.rendering.shading import Shader
 from torchrt.sampling.samplers import resolve_sampler
 
-__all__ = ["RenderInterrupted", "render", "render_settings", "with_motion"]
+__all__ = ["FILM_BYTES_PER_PIXEL", "RenderInterrupted", "check_film_fits", "render", "render_settings", "with_motion"]
+
+#: Memory a render holds per pixel, upper estimate: the film's float64 statistics (mean, second
+#: moment and even/odd halves of every channel) and the output images; about 1.5 KB was measured
+#: for a 512x512 path-traced render.
+FILM_BYTES_PER_PIXEL = 2048
 
 
 class RenderInterrupted(KeyboardInterrupt):
@@ -128,6 +133,49 @@ def render(
                            checkpoint=checkpoint, checkpoint_every=checkpoint_every, resume=resume)  # fmt: skip
 
 
+def _available_bytes(device: Any) -> int | None:
+    """Memory free for a new allocation on ``device``: MemAvailable on a Linux CPU, free memory on CUDA; else None."""
+    import torch
+
+    dev = torch.device(device)
+    if dev.type == "cuda":
+        return int(torch.cuda.mem_get_info(dev)[0])
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except OSError:
+        return None
+    return None
+
+
+def check_film_fits(width: int, height: int, device: Any, available: int | None = None) -> None:
+    """Refuse a resolution whose film cannot fit in memory, before anything is allocated.
+
+    Args:
+        width, height: the image size.
+        device: where the film would live.
+        available: free bytes (default: what the device reports; None where it reports nothing).
+
+    Raises:
+        ValueError: ``width x height x FILM_BYTES_PER_PIXEL`` exceeds the free memory.
+
+    Example:
+        >>> check_film_fits(64, 64, "cpu", available=1 << 30)
+        >>> check_film_fits(100_000, 100_000, "cpu", available=1 << 30)
+        Traceback (most recent call last):
+        ...
+        ValueError: a 100000x100000 render needs about 19073 GiB for its film; cpu has 1.0 GiB free
+    """
+    free = _available_bytes(device) if available is None else available
+    need = width * height * FILM_BYTES_PER_PIXEL
+    if free is not None and need > free:
+        raise ValueError(
+            f"a {width}x{height} render needs about {need / 2**30:.0f} GiB for its film; "
+            f"{device} has {free / 2**30:.1f} GiB free"
+        )
+
+
 def render_settings(
     scene: Any,
     settings: RenderSettings,
@@ -139,6 +187,9 @@ def render_settings(
     resume: str | Path | None = None,
 ) -> RenderOutput:
     """:func:`render` from a :class:`~torchrt.rendering.settings.RenderSettings` (the other arguments as there)."""
+    cam = camera if camera is not None else getattr(scene, "camera", None)
+    if cam is not None:
+        check_film_fits(int(cam.width), int(cam.height), scene.device)
     shader = Shader(scene, settings, camera)
     height, width = shader.size
     num, spp, adaptive = shader.num_pixels, int(settings.spp), settings.adaptive

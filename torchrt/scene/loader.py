@@ -54,6 +54,8 @@ SHORTCUTS = {
     "fov": "camera.fov",
 }
 DEFAULT_MATERIAL = {"type": "diffuse", "reflectance": 0.5}
+#: Largest camera width or height (a 65536-pixel side; whether the film fits memory is checked at render time).
+MAX_RESOLUTION = 1 << 16
 #: The material of an emitting shape that names none: black diffuse, as Mitsuba 3 gives it (a
 #: light shows exactly its radiance and reflects no other light).
 DEFAULT_EMITTER_MATERIAL = {"type": "diffuse", "reflectance": 0.0}
@@ -134,9 +136,10 @@ def _keys(d: Any, allowed: set[str], src: str, path: str, required: tuple[str, .
     return d
 
 
-def _int(x: Any, src: str, path: str, lo: int) -> int:
-    if isinstance(x, bool) or not isinstance(x, int) or x < lo:
-        raise _fail(src, path, f"expected an integer >= {lo}, got {x!r}")
+def _int(x: Any, src: str, path: str, lo: int, hi: int | None = None) -> int:
+    if isinstance(x, bool) or not isinstance(x, int) or x < lo or (hi is not None and x > hi):
+        bounds = f"in [{lo}, {hi}]" if hi is not None else f">= {lo}"
+        raise _fail(src, path, f"expected an integer {bounds}, got {x!r}")
     return x
 
 
@@ -164,7 +167,7 @@ def _camera(d: Any, src: str) -> PerspectiveCamera | OrthographicCamera:
     res = d.get("resolution", [512, 512])
     if not isinstance(res, list) or len(res) != 2:
         raise _fail(src, "camera.resolution", f"expected [width, height], got {res!r}")
-    width, height = (_int(v, src, f"camera.resolution[{i}]", 1) for i, v in enumerate(res))
+    width, height = (_int(v, src, f"camera.resolution[{i}]", 1, MAX_RESOLUTION) for i, v in enumerate(res))
     if d["type"] == "orthographic":
         m = _transform(d.get("to_world", [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]), src,
                        "camera.to_world")  # fmt: skip

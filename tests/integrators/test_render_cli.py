@@ -387,7 +387,8 @@ def test_a_film_that_cannot_fit_is_refused_before_allocating(capsys):
     from torchrt.rendering.render import FILM_BYTES_PER_PIXEL, check_film_fits
     from torchrt.scene.loader import load_scene
 
-    scene = load_scene({"camera": {"type": "perspective", "resolution": [65536, 65536]}, "shapes": [{"type": "sphere"}]})
+    huge = {"camera": {"type": "perspective", "resolution": [65536, 65536]}, "shapes": [{"type": "sphere"}]}
+    scene = load_scene(huge)
     with pytest.raises(ValueError, match=r"a 65536x65536 render needs about 8192 GiB for its film"):
         render(scene, spp=1)
     check_film_fits(100, 100, "cpu", available=100 * 100 * FILM_BYTES_PER_PIXEL)  # exactly fits

@@ -153,7 +153,8 @@ def check_film_fits(width: int, height: int, device: Any, available: int | None 
     """Refuse a resolution whose film cannot fit in memory, before anything is allocated.
 
     Args:
-        width, height: the image size.
+        width: the image width in pixels.
+        height: the image height in pixels.
         device: where the film would live.
         available: free bytes (default: what the device reports; None where it reports nothing).
 

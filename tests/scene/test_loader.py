@@ -291,3 +291,18 @@ def test_device_reaches_scene_files_and_builtins():
     if not torch.cuda.is_available():
         with pytest.raises(SceneError, match="device 'cuda' is not usable here"):
             load_builtin("cornell_box", device="cuda")
+
+
+@pytest.mark.parametrize(
+    ("shape", "pattern"),
+    [
+        ({"type": []}, r"shapes\[0\]\.type: unknown shape \[\]"),  # was TypeError: unhashable type: 'list'
+        ({"type": "sphere", "name": []}, r"shapes\[0\]\.name: expected a string, got \[\]"),  # was TypeError
+        ({"type": "sphere", "center": [1e30, 0, 0]}, r"shapes\[0\]: world-space coordinates reach 1e\+30"),
+        ({"type": "rectangle", "to_world": [{"translate": [0, 1e300, 0]}]}, r"shapes\[0\]: world-space coordinates"),
+    ],
+)
+def test_bad_shapes_found_by_fuzzing_name_the_key(shape, pattern):
+    """Found by tests/scene/test_bad_input.py: a sphere at 1e30 used to reach the renderer as infinite light power."""
+    with pytest.raises(SceneError, match=pattern):
+        load_scene({"shapes": [shape]})

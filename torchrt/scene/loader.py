@@ -54,6 +54,9 @@ SHORTCUTS = {
     "fov": "camera.fov",
 }
 DEFAULT_MATERIAL = {"type": "diffuse", "reflectance": 0.5}
+#: Largest world-space coordinate magnitude: geometry is float32, whose squares overflow near 1.8e19
+#: (a sphere centred at 1e30 made every light's power infinite).
+MAX_COORDINATE = 1e12
 #: Largest camera width or height (a 65536-pixel side; whether the film fits memory is checked at render time).
 MAX_RESOLUTION = 1 << 16
 #: The material of an emitting shape that names none: black diffuse, as Mitsuba 3 gives it (a
@@ -147,6 +150,13 @@ def _num(x: Any, src: str, path: str, lo: float = -math.inf, hi: float = math.in
     if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x) or not lo <= x <= hi:
         raise _fail(src, path, f"expected a finite number in [{lo}, {hi}], got {x!r}")
     return float(x)
+
+
+def _check_extent(x: torch.Tensor, src: str, path: str) -> None:
+    """Refuse world-space geometry that float32 cannot hold: non-finite or beyond :data:`MAX_COORDINATE`."""
+    big = float(x.abs().max()) if x.numel() else 0.0
+    if not math.isfinite(big) or big > MAX_COORDINATE:
+        raise _fail(src, path, f"world-space coordinates reach {big:.3g}; torchrt needs them within {MAX_COORDINATE:g}")
 
 
 def _transform(x: Any, src: str, path: str) -> torch.Tensor:
@@ -395,6 +405,8 @@ def _add_shape(
     if not isinstance(d, dict) or "type" not in d:
         raise _fail(src, path, f"a shape is a table with a 'type' (one of {', '.join(SHAPE_TYPES)})")
     kind = d["type"]
+    if not isinstance(kind, str) or kind not in SHAPE_TYPES:
+        raise _fail(src, f"{path}.type", f"unknown shape {kind!r}; known: {', '.join(SHAPE_TYPES)}")
     common = {"type", "to_world", "material", "emitter", "name"}
     extra = {
         "sphere": {"center", "radius"},
@@ -402,11 +414,11 @@ def _add_shape(
         "rectangle": set(),
         "cube": set(),
     }.get(kind, {"filename", "face_normals", "flip_tex_coords"})
-    if kind not in SHAPE_TYPES:
-        raise _fail(src, f"{path}.type", f"unknown shape {kind!r}; known: {', '.join(SHAPE_TYPES)}")
     _keys(d, common | extra, src, path)
     m = _transform(d.get("to_world", [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]), src, f"{path}.to_world")
     name = d.get("name", f"{kind} {i}")
+    if not isinstance(name, str):
+        raise _fail(src, f"{path}.name", f"expected a string, got {name!r}")
     prev_from_current = torch.eye(4, dtype=torch.float64)
     if anim is not None and name in anim.shapes:
         track = anim.shapes[name]
@@ -435,9 +447,9 @@ def _add_shape(
         if radius <= 0:
             raise _fail(src, f"{path}.radius", f"must be > 0, got {radius}")
         to_local = (lin / float(s[0])).T  # uv is measured in to_world's frame, as in Mitsuba 3
-        scene.add_sphere(
-            (m @ center)[:3], radius * float(s[0]), name=name, material=mat, emitter=emitter, to_local=to_local
-        )
+        world_center, world_radius = (m @ center)[:3], radius * float(s[0])
+        _check_extent(torch.cat([world_center.abs() + world_radius, torch.tensor([world_radius])]), src, path)
+        scene.add_sphere(world_center, world_radius, name=name, material=mat, emitter=emitter, to_local=to_local)
     else:
         normals, uv, polar = None, None, False
         if kind in MESH_TYPES:
@@ -451,6 +463,7 @@ def _add_shape(
             v, f = _disk(_int(d.get("segments", 64), src, f"{path}.segments", 3))
             uv, polar = v[:, :2].clone(), True  # Mitsuba's disk: uv = (r, phi / 2 pi) of local xy
         v = v @ m[:3, :3].T + m[:3, 3]
+        _check_extent(v, src, path)
         if normals is not None:
             normals = normals @ torch.linalg.inv(m[:3, :3])  # inverse transpose, applied to row vectors
         scene.add_mesh(v, f, normals, name=name, material=mat, emitter=emitter, uv=uv, polar_uv=polar)
@@ -517,7 +530,7 @@ def load_scene(
     shapes = desc.get("shapes", [])
     if not isinstance(shapes, list):
         raise _fail(src, "shapes", "expected a list of shapes")
-    names = {s.get("name") for s in shapes if isinstance(s, dict)}
+    names = {s["name"] for s in shapes if isinstance(s, dict) and isinstance(s.get("name"), str)}
     if anim is not None:
         for name in anim.shapes:
             if name not in names:

@@ -29,7 +29,7 @@ what is supported there):
   ``<film type="hdrfilm">`` (``width``, ``height``; an ``<rfilter type="box"/>`` is torchrt's own
   filter and is accepted silently, other filters warn) and ``<sampler>`` (``independent``,
   ``stratified``, ``multijitter``, ``orthogonal``, ``ldsampler``: ``sample_count``, ``seed``);
-- ``<integrator type="path|volpath|direct">`` (``max_depth``);
+- ``<integrator type="path|volpath|direct">`` (``max_depth``, ``rr_depth``, ``hide_emitters``);
 - ``<shape type="obj|ply|rectangle|cube|sphere|disk">`` with ``filename``, ``face_normals``,
   ``flip_tex_coords``, ``center``, ``radius``, ``to_world``, a nested or referenced ``<bsdf>``
   and a nested ``<emitter type="area">``;
@@ -46,7 +46,7 @@ what is supported there):
   ``scale``).
 
 Properties that have no effect on torchrt's image, or that torchrt cannot honour but Mitsuba
-scenes carry routinely (``near_clip``, ``rfilter``, ``pixel_format``, ``rr_depth``, ...), are
+scenes carry routinely (``near_clip``, ``pixel_format``, ``samples_per_pass``, ...), are
 dropped with a ``MitsubaWarning``.
 
 The package's modules:

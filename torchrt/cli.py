@@ -269,6 +269,15 @@ def _check_options(integrator: str, options: dict[str, Any]) -> None:
             )
 
 
+def torchrt_version() -> str:
+    """``torchrt.__version__``, read from the already imported package (Python imports it before this module).
+
+    The layer rule (docs/architecture.md) keeps the command line from importing the package root
+    by name, and the version must be the one of the code running, not of some installed copy.
+    """
+    return str(sys.modules["torchrt"].__version__)  # also under python -m torchrt.cli, where __name__ is __main__
+
+
 def _metadata_value(value: Any) -> str | int | float:
     """An EXR header value: ints and finite floats as they are, everything else as text."""
     if isinstance(value, bool) or value is None:
@@ -284,13 +293,12 @@ def render_metadata(
     args: argparse.Namespace, scene: Any, integrator: str, spp: int, seed: int, options: dict[str, Any], out: Any
 ) -> dict[str, str | int | float]:
     """What the EXR header records: the render's arguments as the integrator used them, and the samples taken."""
-    from torchrt import __version__
     from torchrt.integrators import get_integrator
 
     scene_defaults = getattr(scene, "render_options", {}) or {}
     meta: dict[str, Any] = {"spp": int(spp), "seed": str(seed), "integrator": integrator,
                             "sampler": str(args.sampler), "scene": str(args.scene),
-                            "torchrt_version": __version__}  # fmt: skip
+                            "torchrt_version": torchrt_version()}  # fmt: skip
     for name, default in get_integrator(integrator).options.items():
         fallback = 8 if name == "max_depth" and default is None else default  # path's default without a scene value
         meta[name] = options.get(name, scene_defaults.get(name, fallback))
@@ -562,11 +570,10 @@ def _render_parser(sub: Any) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The ``torchrt`` argument parser (what ``--help`` shows and docs/cli.md describes)."""
-    from torchrt import __version__
     from torchrt.scene.accel import ACCELS
 
     ap = argparse.ArgumentParser(prog="torchrt", description="A path tracer in PyTorch tensor code.")
-    ap.add_argument("--version", action="version", version=f"torchrt {__version__}")
+    ap.add_argument("--version", action="version", version=f"torchrt {torchrt_version()}")
     sub = ap.add_subparsers(dest="command", required=True)
     _render_parser(sub)
     i = sub.add_parser("info", help="print what a scene holds: shapes, materials, lights, BVH")

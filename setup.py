@@ -1,25 +1,34 @@
-"""Builds the native kernels: the ray queries (torchrt/geometry/csrc/rays.cpp, as
-torchrt/geometry/_rays*.so) and the denoisers' filters (denoise/csrc/filters.cpp, as denoise/_filters*.so).
+"""Builds the native kernels and copies scenes/ into the package.
 
-Everything else about the package is in pyproject.toml. The libraries have a C ABI and no Python or
-torch headers; they are loaded with ctypes (torchrt/geometry/native.py, denoise/native.py). The
-builds are optional: without a C++ compiler the install still succeeds and the tensor code runs,
-or the kernels are built into the cache at first use.
+The kernels: the ray queries (torchrt/geometry/csrc/rays.cpp, as torchrt/geometry/_rays*.so) and the
+denoisers' filters (denoise/csrc/filters.cpp, as denoise/_filters*.so). Everything else about the
+package is in pyproject.toml. The libraries have a C ABI and no Python or torch headers; they are
+loaded with ctypes (torchrt/geometry/native.py, denoise/native.py). The builds are optional: without
+a C++ compiler the install still succeeds and the tensor code runs, or the kernels are built into
+the cache at first use.
+
+The scene copy (torchrt/_scenes) is what a non-editable install (a wheel) reads; a checkout or an
+editable install reads scenes/ directly (torchrt/scene/data.py).
 """
 
 from __future__ import annotations
 
 import hashlib
+import shutil
 from pathlib import Path
 
 from setuptools import Extension, setup
 from setuptools.command.build_ext import build_ext
+from setuptools.command.build_py import build_py
 
 #: extension name -> (its csrc folder, the macro that carries its source hash)
 KERNELS = {
     "torchrt.geometry._rays": (Path("torchrt/geometry/csrc"), "TRT_SOURCE_HASH"),
     "denoise._filters": (Path("denoise/csrc"), "DN_SOURCE_HASH"),
 }
+SCENES = Path("scenes")
+#: Where the wheel carries the scenes, relative to its root (torchrt.scene.data.PACKAGED_SCENES).
+PACKAGED_SCENES = Path("torchrt/_scenes")
 
 
 def flags(csrc: Path) -> dict[str, object]:
@@ -52,6 +61,17 @@ class BuildNative(build_ext):
             super().build_extension(ext)
 
 
+class BuildPyWithScenes(build_py):
+    """The usual package build, plus a copy of scenes/ as torchrt/_scenes in the build folder."""
+
+    def run(self) -> None:
+        """Build the packages, then copy the scene files next to them."""
+        super().run()
+        if SCENES.is_dir() and not self.editable_mode:
+            target = Path(self.build_lib) / PACKAGED_SCENES
+            shutil.copytree(SCENES, target, dirs_exist_ok=True, ignore=shutil.ignore_patterns("__pycache__"))
+
+
 def extension(name: str) -> Extension:
     """The optional C++ extension ``name`` of :data:`KERNELS`."""
     csrc, macro = KERNELS[name]
@@ -67,4 +87,7 @@ def extension(name: str) -> Extension:
     )
 
 
-setup(ext_modules=[extension(name) for name in KERNELS], cmdclass={"build_ext": BuildNative})
+setup(
+    ext_modules=[extension(name) for name in KERNELS],
+    cmdclass={"build_ext": BuildNative, "build_py": BuildPyWithScenes},
+)

@@ -5,17 +5,33 @@ any renderer), runs each denoising method of :data:`denoise.METHODS` over the se
 order (temporal methods carry their history), and scores every frame against its reference:
 
 - relMSE (eps 0.01, on linear HDR values), PSNR and SSIM (display values: clipped to [0, 1],
-  sRGB-encoded), HDR-FLIP where ``flip-evaluator`` is installed, and the temporal error (frame-to-
-  frame change of the result against that of the reference, :func:`denoise.metrics.temporal_error`);
+  sRGB-encoded), HDR-FLIP where ``flip-evaluator`` is installed;
+- the temporal error: :func:`denoise.metrics.temporal_error` (mean absolute, against the noisy
+  reference change) and, where the reference comes as two independent halves (a rendered scene),
+  :func:`denoise.metrics.temporal_rms`, whose cross product of the two halves removes the
+  references' own frame-to-frame noise (the floor of the first is reported beside it);
+- "lag": relMSE over the pixels of the animated shapes (``--track``; by default every shape the
+  scene's animation moves), where a history that lags behind the motion shows;
 - the time per frame of each method (wall clock, this process);
 - ``--crop`` border pixels are removed from every image before scoring (the same for every
   method); no outlier trimming.
 
-The report (``--out DIR``) is ``report.md`` (a table per method: mean over all frames and over
-the frames after ``--warmup`` frames of history; a per-frame table), ``metrics.png`` (relMSE and
-SSIM per frame), ``crops.png`` (noisy / each method / reference, side by side) and
-``results.json`` (every number). Rendering uses only torchrt's public API
-(:func:`torchrt.render_sequence`); the frames and their references are cached.
+With ``--seeds 0,1,2`` the noisy frames are rendered once per seed (the references are shared)
+and every table gives the mean and the spread (sample standard deviation) over the seeds.
+Optional dependencies (``pyoidn`` for the OIDN methods, ``flip-evaluator`` for FLIP) are checked
+before anything is rendered.
+
+The report (``--out DIR``): ``report.md`` (the parameters of every method, tables over the
+seeds, a per-frame table), ``metrics.png`` (every metric per frame), ``crops.png`` (every method
+side by side on the last frame: the image centre and the tracked object), ``flip.png`` (FLIP error
+maps of the last frame), ``results.json`` (every number), and ``images/<method>/frame_*.exr`` and
+``.png`` (the first seed's denoised sequence). Rendering uses only torchrt's public API
+(:func:`torchrt.render_sequence`); frames and references are cached under ``--cache-dir`` in
+folders keyed by the scene file's content and every option that changes them.
+
+``--exr-dir`` reads ``frame_*.exr`` with ``reference/frame_*.exr`` (or ``reference_*.exr``) in
+torchrt's layer names, or pbrt-v4's and Mitsuba 3's (:data:`LAYER_ALIASES`); without motion
+vectors the temporal methods reproject with zero motion, with a warning.
 
 Example:
     ``python -m denoise.evaluate --scene scenes/animated_room.json --frames 16 --methods noisy,svgf --out out/e``
@@ -24,10 +40,12 @@ Example:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,13 +54,25 @@ from typing import Any
 import torch
 
 from denoise.baselines import METHODS, make_method
-from denoise.metrics import flip, psnr, relmse, ssim, temporal_error
+from denoise.metrics import flip, flip_map, psnr, reference_temporal_noise, relmse, ssim, temporal_error, temporal_rms
 from torchrt.channels import Frame, check_frame
 
-__all__ = ["MethodResult", "evaluate", "load_exr_sequence", "main", "write_report"]
+__all__ = [
+    "LAYER_ALIASES", "MethodResult", "evaluate", "load_exr_sequence", "main", "method_parameters", "summarize",
+    "write_report",
+]  # fmt: skip
 
-#: Metrics scored per frame; "flip" only where ``flip-evaluator`` is installed.
-FRAME_METRICS = ("relmse", "psnr", "ssim", "flip")
+#: Metrics scored per frame; "flip" only where ``flip-evaluator`` is installed, "lag" with tracked pixels.
+FRAME_METRICS = ("relmse", "psnr", "ssim", "flip", "lag")
+#: Methods that need ``pyoidn``.
+OIDN_METHODS = ("oidn", "temporal_oidn")
+#: Other renderers' EXR layer names -> torchrt's channel names (``--exr-dir``): pbrt-v4's ``gbuffer`` film
+#: (``Albedo``, ``Ns``: shading normal, ``P``: camera-space position, whose z is the depth) and Mitsuba 3's
+#: ``aov`` integrator with its usual names (``albedo``, ``sh_normal`` or ``nn``, ``depth`` or ``dd``, ``position``).
+LAYER_ALIASES = {
+    "Albedo": "albedo", "Ns": "normal", "N": "normal", "P": "position", "Variance": "variance",
+    "sh_normal": "normal", "nn": "normal", "dd": "depth", "sh": "normal",
+}  # fmt: skip
 
 
 @dataclass
@@ -53,8 +83,11 @@ class MethodResult:
         name: the method's registry name.
         per_frame: metric name -> one value per frame.
         seconds: wall-clock seconds per frame.
-        temporal: the temporal error over all frames and over the frames after the warm-up.
+        temporal: ``all`` and ``after_warmup`` (mean absolute, :func:`temporal_error`), and with reference halves
+            ``rms_all`` and ``rms_after_warmup`` (:func:`temporal_rms`).
         last: the method's output for the last frame (1,3,H,W), for the crops.
+        params: the method's parameters, as stated in the report.
+        outputs: every output frame when asked for (``keep_outputs``), else None.
     """
 
     name: str
@@ -62,10 +95,12 @@ class MethodResult:
     seconds: list[float] = field(default_factory=list)
     temporal: dict[str, float] = field(default_factory=dict)
     last: torch.Tensor | None = None
+    params: dict[str, Any] = field(default_factory=dict)
+    outputs: list[torch.Tensor] | None = None
 
     def mean(self, metric: str, start: int = 0) -> float:
         """Mean of ``metric`` over frames ``start ...`` (NaN when absent)."""
-        values = self.per_frame.get(metric, [])[start:]
+        values = [v for v in self.per_frame.get(metric, [])[start:] if not math.isnan(v)]
         return sum(values) / len(values) if values else math.nan
 
 
@@ -77,6 +112,29 @@ def _flip_available() -> bool:
     return True
 
 
+def method_parameters(method: object) -> dict[str, Any]:
+    """A method's parameters: its dataclass ``params`` field by field, and its other plain attributes."""
+    out: dict[str, Any] = {}
+    for key, value in vars(method).items():
+        if key.startswith("_"):
+            continue
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            out.update({f"{key}.{k}": v for k, v in dataclasses.asdict(value).items()})
+        elif isinstance(value, bool | int | float | str) or value is None:
+            out[key] = value
+        elif hasattr(value, "name") and hasattr(value, "reset"):  # a method inside a method (OIDN in temporal_oidn)
+            out.update({f"{key}.{k}": v for k, v in method_parameters(value).items()})
+    return out
+
+
+def _masked_relmse(x: torch.Tensor, ref: torch.Tensor, mask: torch.Tensor, eps: float = 0.01) -> float:
+    """RelMSE over the pixels of ``mask`` ((1,1,H,W) bool); NaN where the mask is empty."""
+    if not bool(mask.any()):
+        return math.nan
+    err = ((x - ref) ** 2 / (ref**2 + eps)).mean(1, keepdim=True)
+    return float(err[mask].mean())
+
+
 def evaluate(
     frames: Sequence[Frame],
     references: Sequence[torch.Tensor],
@@ -85,6 +143,9 @@ def evaluate(
     crop: int = 0,
     progress: bool = True,
     method_options: dict[str, dict[str, Any]] | None = None,
+    reference_halves: Sequence[tuple[torch.Tensor, torch.Tensor]] | None = None,
+    track_masks: Sequence[torch.Tensor] | None = None,
+    keep_outputs: bool = False,
 ) -> list[MethodResult]:
     """Run every method over ``frames`` and score each frame against ``references``.
 
@@ -96,6 +157,9 @@ def evaluate(
         crop: border pixels removed before scoring.
         progress: a progress bar over methods x frames.
         method_options: per method name, constructor options (e.g. ``{"oidn": {"quality": "fast"}}``).
+        reference_halves: per frame, two independent half references (for :func:`temporal_rms`).
+        track_masks: per frame, (1,1,H,W) bool pixels of the moving objects (the "lag" metric).
+        keep_outputs: keep every output frame in the results (for the image sequences).
 
     Raises:
         ValueError: an unknown method, mismatched counts or sizes, or a bad frame (named).
@@ -105,6 +169,9 @@ def evaluate(
         raise ValueError(f"unknown denoising method {unknown[0]!r}; available: {', '.join(METHODS)}")
     if len(frames) != len(references) or not frames:
         raise ValueError(f"need one reference per frame; got {len(frames)} frames and {len(references)} references")
+    for extra, what in ((reference_halves, "reference halves"), (track_masks, "track masks")):
+        if extra is not None and len(extra) != len(frames):
+            raise ValueError(f"need one entry of {what} per frame; got {len(extra)} for {len(frames)} frames")
     for i, (f, r) in enumerate(zip(frames, references, strict=True)):
         _, h, w = check_frame(f, ("color",))
         if tuple(r.shape[-2:]) != (h, w) or r.shape[-3] != 3:
@@ -119,9 +186,10 @@ def evaluate(
     for name in methods:
         method = make_method(name, **(method_options or {}).get(name, {}))
         method.reset()
-        res = MethodResult(name, {m: [] for m in FRAME_METRICS if m != "flip" or with_flip})
+        metrics = [m for m in FRAME_METRICS if (m != "flip" or with_flip) and (m != "lag" or track_masks is not None)]
+        res = MethodResult(name, {m: [] for m in metrics}, params=method_parameters(method))
         outputs = []
-        for f, ref in zip(frames, references, strict=True):
+        for i, (f, ref) in enumerate(zip(frames, references, strict=True)):
             t0 = time.perf_counter()
             out = method(f)
             res.seconds.append(time.perf_counter() - t0)
@@ -133,24 +201,71 @@ def evaluate(
             res.per_frame["ssim"].append(ssim(out, ref, crop=crop))
             if with_flip:
                 res.per_frame["flip"].append(flip(out, ref, crop=crop))
+            if track_masks is not None:
+                res.per_frame["lag"].append(_masked_relmse(out, ref, track_masks[i]))
             if bar is not None:
                 bar.update(1)
         if len(outputs) >= 2:
             res.temporal["all"] = temporal_error(outputs, references, crop=crop)
         if len(outputs) - warmup >= 2:
             res.temporal["after_warmup"] = temporal_error(outputs[warmup:], references[warmup:], crop=crop)
+        if reference_halves is not None:
+            a, b = [h[0] for h in reference_halves], [h[1] for h in reference_halves]
+            if len(outputs) >= 2:
+                res.temporal["rms_all"] = temporal_rms(outputs, a, b, crop=crop)
+            if len(outputs) - warmup >= 2:
+                res.temporal["rms_after_warmup"] = temporal_rms(outputs[warmup:], a[warmup:], b[warmup:], crop=crop)
         res.last = outputs[-1]
+        res.outputs = outputs if keep_outputs else None
         results.append(res)
     if bar is not None:
         bar.close()
     return results
 
 
-def load_exr_sequence(folder: str | Path) -> tuple[list[Frame], list[torch.Tensor]]:
-    """Frames ``frame_*.exr`` of ``folder`` (any renderer, the G-buffer layer names) and their references.
+def summarize(per_seed: Sequence[Sequence[MethodResult]], warmup: int) -> dict[str, dict[str, tuple[float, float]]]:
+    """Per method and metric, the mean and sample standard deviation over seeds of the after-warm-up values.
 
-    References are the colour of ``folder/reference/frame_*.exr`` (same names), or of
-    ``reference_*.exr`` files beside the frames.
+    Metrics: the per-frame ones (means over frames ``warmup ...``), ``temporal`` and ``temporal_rms`` (after the
+    warm-up) and ``seconds`` (per frame, all frames). The spread is 0 for a single seed.
+    """
+    out: dict[str, dict[str, tuple[float, float]]] = {}
+    for results in zip(*per_seed, strict=True):
+        name = results[0].name
+        values: dict[str, list[float]] = {}
+        for r in results:
+            for m in r.per_frame:
+                values.setdefault(m, []).append(r.mean(m, warmup))
+            for key, label in (("after_warmup", "temporal"), ("rms_after_warmup", "temporal_rms")):
+                if key in r.temporal:
+                    values.setdefault(label, []).append(r.temporal[key])
+            values.setdefault("seconds", []).append(sum(r.seconds) / max(len(r.seconds), 1))
+        stats = {}
+        for m, raw in values.items():
+            v = [x for x in raw if not math.isnan(x)]
+            mean = sum(v) / len(v) if v else math.nan
+            spread = math.sqrt(sum((x - mean) ** 2 for x in v) / (len(v) - 1)) if len(v) > 1 else 0.0
+            stats[m] = (mean, spread)
+        out[name] = stats
+    return out
+
+
+def _canonical(name: str) -> str | None:
+    """Torchrt's channel name for an EXR layer of torchrt, pbrt-v4 or Mitsuba 3 (None: not a G-buffer layer)."""
+    from torchrt.channels import CHANNELS
+
+    if name in CHANNELS:
+        return name
+    return LAYER_ALIASES.get(name)
+
+
+def load_exr_sequence(folder: str | Path) -> tuple[list[Frame], list[torch.Tensor]]:
+    """Frames ``frame_*.exr`` of ``folder`` (torchrt's, pbrt-v4's or Mitsuba 3's layer names) and their references.
+
+    References are the colour of ``folder/reference/frame_*.exr`` (same names), or of ``reference_*.exr`` files
+    beside the frames. Layers are renamed by :data:`LAYER_ALIASES`; pbrt-v4's camera-space ``P`` gives the depth
+    (its z) where there is no depth layer. Frames without ``motion`` warn once: the temporal methods then
+    reproject with zero motion.
 
     Raises:
         FileNotFoundError: no frames, or a frame without a reference (named).
@@ -170,39 +285,105 @@ def load_exr_sequence(folder: str | Path) -> tuple[list[Frame], list[torch.Tenso
             ref = folder / f.name.replace("frame_", "reference_")
         if not ref.is_file():
             raise FileNotFoundError(f"{f}: no reference ({folder / 'reference' / f.name} or {ref})")
-        frames.append(dict(read_exr(f)))
+        layers = read_exr(f)
+        frame: dict[str, torch.Tensor] = {}
+        for name, tensor in layers.items():
+            canonical = _canonical(name)
+            if canonical is not None and canonical not in frame:
+                frame[canonical] = tensor
+        if "depth" not in frame and "position" in frame and "P" in layers:
+            frame["depth"] = frame["position"][:, 2:3].abs()
+        frames.append(frame)
         refs.append(read_exr(ref)["color"])
+    if not all("motion" in f for f in frames):
+        warnings.warn(f"{folder}: frames without a 'motion' layer: the temporal methods reproject with zero motion",
+                      stacklevel=2)  # fmt: skip
     return frames, refs
+
+
+def _frames_key(scene: str, spp: int, resolution: tuple[int, int] | None, seed: int, options: dict[str, Any]) -> str:
+    """The cache folder's key of a rendered sequence: the scene file's content and every option that changes it."""
+    import hashlib
+
+    from torchrt.keys import digest
+
+    content = hashlib.sha256(Path(scene).read_bytes()).hexdigest()
+    return digest("evaluate frames", content, spp, list(resolution) if resolution else None, seed, options, length=12)
 
 
 def render_frames_and_references(
     scene: str, frames: int, spp: int, reference_spp: int, cache_dir: Path, resolution: tuple[int, int] | None,
-    backend: Any = "local", progress: bool = True, **render_kwargs: Any,
-) -> tuple[list[Frame], list[torch.Tensor]]:  # fmt: skip
-    """Render (or read from the cache) ``frames`` frames of ``scene`` and their references with torchrt."""
+    backend: Any = "local", progress: bool = True, seed: int = 0, **render_kwargs: Any,
+) -> tuple[list[Frame], list[torch.Tensor], list[tuple[torch.Tensor, torch.Tensor]]]:  # fmt: skip
+    """Render (or read from the cache) ``frames`` frames of ``scene`` with ``seed``, and their references.
+
+    The references are shared by all seeds and come as two independent halves; returns
+    ``(frames, references, halves)``.
+    """
     import torchrt
+    from torchrt.execution.sequence import REFERENCE_SEED_OFFSET
 
     overrides = {"resolution": list(resolution)} if resolution else {}
-    folder = cache_dir / f"{Path(scene).stem}-{spp}spp"
-    if resolution:
-        folder = folder.with_name(folder.name + f"-{resolution[0]}x{resolution[1]}")
+    key = _frames_key(scene, spp, resolution, seed, render_kwargs)
+    folder = cache_dir / f"{Path(scene).stem}-{spp}spp-seed{seed}-{key}"
     seq = torchrt.render_sequence(scene, range(frames), spp, reference_spp=reference_spp, out_dir=folder,
                                   cache_dir=cache_dir, backend=backend, overrides=overrides, progress=progress,
+                                  seed=seed, reference_seed=REFERENCE_SEED_OFFSET, reference_halves=True,
                                   **render_kwargs)  # fmt: skip
-    assert seq.references is not None
-    return [dict(o.items()) for o in seq.outputs], seq.references
+    assert seq.references is not None and seq.reference_halves is not None
+    return [dict(o.items()) for o in seq.outputs], seq.references, seq.reference_halves
+
+
+def track_masks_for(
+    scene: str, frames: Sequence[Frame], names: Sequence[str] | None
+) -> tuple[list[torch.Tensor], list[str]]:
+    """Per frame, the pixels whose first hit is one of the shapes ``names`` (default: the animated shapes)."""
+    import torchrt
+
+    s = torchrt.load_scene(scene)
+    shape_names = s.shape_names
+    if names is None:
+        import json as _json
+        import tomllib
+
+        text = Path(scene).read_text()
+        desc = _json.loads(text) if scene.endswith(".json") else tomllib.loads(text) if scene.endswith(".toml") else {}
+        names = list((desc.get("animation") or {}).get("shapes", {}))
+    missing = [n for n in names if n not in shape_names]
+    if missing:
+        raise ValueError(f"--track: no shape named {missing[0]!r} in {scene}; shapes: {', '.join(shape_names)}")
+    ids = torch.tensor([shape_names.index(n) for n in names], dtype=torch.float32)
+    masks = []
+    for f in frames:
+        mid = f.get("mesh_id")
+        masks.append(torch.zeros_like(f["color"][:, :1], dtype=torch.bool) if mid is None or not len(ids)
+                     else torch.isin(mid.float(), ids))  # fmt: skip
+    return masks, list(names)
 
 
 def _table(results: Sequence[MethodResult], warmup: int) -> list[str]:
     metrics = [m for m in FRAME_METRICS if results and m in results[0].per_frame]
-    head = ["method", *(f"{m} (all)" for m in metrics), *(f"{m} (after {warmup})" for m in metrics),
-            "temporal (all)", f"temporal (after {warmup})", "s/frame"]  # fmt: skip
+    rms = bool(results) and "rms_after_warmup" in results[0].temporal
+    head = ["method", *(f"{m} (after {warmup})" for m in metrics), f"temporal (after {warmup})",
+            *([f"temporal RMS, reference noise removed (after {warmup})"] if rms else []), "s/frame"]  # fmt: skip
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in results:
-        cells = [r.name, *(f"{r.mean(m):.4g}" for m in metrics), *(f"{r.mean(m, warmup):.4g}" for m in metrics),
-                 f"{r.temporal.get('all', math.nan):.4g}", f"{r.temporal.get('after_warmup', math.nan):.4g}",
+        cells = [r.name, *(f"{r.mean(m, warmup):.4g}" for m in metrics),
+                 f"{r.temporal.get('after_warmup', math.nan):.4g}",
+                 *([f"{r.temporal.get('rms_after_warmup', math.nan):.4g}"] if rms else []),
                  f"{sum(r.seconds) / max(len(r.seconds), 1):.3f}"]  # fmt: skip
         lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def _summary_table(summary: dict[str, dict[str, tuple[float, float]]], seeds: int) -> list[str]:
+    metrics = [m for m in (*FRAME_METRICS, "temporal", "temporal_rms", "seconds")
+               if any(m in stats for stats in summary.values())]  # fmt: skip
+    lines = [f"Mean +- standard deviation over {seeds} seed(s), after the warm-up:", "",
+             "| method | " + " | ".join(metrics) + " |", "|" + "---|" * (len(metrics) + 1)]  # fmt: skip
+    for name, stats in summary.items():
+        cells = [f"{stats[m][0]:.4g} +- {stats[m][1]:.2g}" if m in stats else "" for m in metrics]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     return lines
 
 
@@ -211,11 +392,26 @@ def _display(x: torch.Tensor) -> torch.Tensor:
     return x[0].permute(1, 2, 0).clamp(0, 1) ** (1 / 2.2)
 
 
+def _crop_box(h: int, w: int, mask: torch.Tensor | None, size: tuple[int, int]) -> tuple[int, int]:
+    """Top-left corner of a ``size`` crop: around the mask's centre of mass, else the image centre."""
+    ch, cw = size
+    if mask is not None and bool(mask.any()):
+        ys, xs = torch.nonzero(mask[0, 0], as_tuple=True)
+        cy, cx = int(ys.float().mean()), int(xs.float().mean())
+    else:
+        cy, cx = h // 2, w // 2
+    return min(max(cy - ch // 2, 0), h - ch), min(max(cx - cw // 2, 0), w - cw)
+
+
 def write_report(
     out_dir: str | Path, results: Sequence[MethodResult], frames: Sequence[Frame], references: Sequence[torch.Tensor],
-    warmup: int, setup: dict[str, Any],
+    warmup: int, setup: dict[str, Any], per_seed: Sequence[Sequence[MethodResult]] | None = None,
+    track_masks: Sequence[torch.Tensor] | None = None, reference_noise: float | None = None,
 ) -> Path:  # fmt: skip
-    """Write ``report.md``, ``results.json``, ``metrics.png`` and ``crops.png`` into ``out_dir``; returns the report."""
+    """Write the report files (see the module docstring) into ``out_dir``; returns ``report.md``.
+
+    ``results`` is the first seed's (its per-frame values, crops and images); ``per_seed`` every seed's.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -223,45 +419,81 @@ def write_report(
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
+    seeds = list(per_seed) if per_seed is not None else [results]
+    summary = summarize(seeds, warmup)
     data = {
         "setup": setup,
-        "methods": {r.name: {"per_frame": r.per_frame, "seconds": r.seconds, "temporal": r.temporal,
-                             "mean": {m: r.mean(m) for m in r.per_frame},
+        "reference_temporal_noise": reference_noise,
+        "summary": {n: {m: {"mean": v[0], "std": v[1]} for m, v in st.items()} for n, st in summary.items()},
+        "methods": {r.name: {"params": r.params, "per_frame": r.per_frame, "seconds": r.seconds,
+                             "temporal": r.temporal, "mean": {m: r.mean(m) for m in r.per_frame},
                              "mean_after_warmup": {m: r.mean(m, warmup) for m in r.per_frame}} for r in results},
+        "per_seed": [{r.name: {"per_frame": r.per_frame, "temporal": r.temporal} for r in rs} for rs in seeds],
     }  # fmt: skip
     (out / "results.json").write_text(json.dumps(data, indent=1, default=float))
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
-    for r in results:
-        ax[0].semilogy(r.per_frame["relmse"], label=r.name)
-        ax[1].plot(r.per_frame["ssim"], label=r.name)
-    ax[0].set_title("relMSE per frame (eps 0.01)")
-    ax[1].set_title("SSIM per frame (sRGB, clipped)")
-    for a in ax:
+    metrics = [m for m in FRAME_METRICS if results and m in results[0].per_frame]
+    fig, ax = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 3.6), squeeze=False)
+    for a, m in zip(ax[0], metrics, strict=True):
+        for r in results:
+            (a.semilogy if m in ("relmse", "lag") else a.plot)(r.per_frame[m], label=r.name)
+        a.set_title({"relmse": "relMSE (eps 0.01)", "psnr": "PSNR (sRGB)", "ssim": "SSIM (sRGB)", "flip": "HDR-FLIP",
+                     "lag": "relMSE on the tracked objects"}[m], fontsize=9)  # fmt: skip
         a.axvline(warmup, color="grey", lw=0.5)
         a.set_xlabel("frame")
-    ax[0].legend(fontsize=8)
+    ax[0][0].legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(out / "metrics.png", dpi=100)
     plt.close(fig)
-    panels = [("noisy", frames[-1]["color"])] + [(r.name, r.last) for r in results if r.last is not None]
+    panels = [("noisy input", frames[-1]["color"])] + [(r.name, r.last) for r in results if r.last is not None]
     panels.append(("reference", references[-1]))
     h, w = references[-1].shape[-2:]
-    ch, cw = min(h, 96), min(w, 128)
-    y0, x0 = (h - ch) // 2, (w - cw) // 2
-    fig, ax = plt.subplots(1, len(panels), figsize=(2.6 * len(panels), 2.6 * ch / cw + 0.4))
-    for a, (name, img) in zip(ax, panels, strict=True):
-        a.imshow(_display(img[..., y0 : y0 + ch, x0 : x0 + cw].float()).numpy())
-        a.set_title(name, fontsize=9)
-        a.set_xticks([])
-        a.set_yticks([])
+    size = (min(h, 64), min(w, 80))
+    rows = [("centre", None)] + ([("tracked", track_masks[-1])] if track_masks is not None else [])
+    figsize = (2.2 * len(panels), 2.2 * len(rows) * size[0] / size[1] + 0.5)
+    fig, ax = plt.subplots(len(rows), len(panels), figsize=figsize, squeeze=False)
+    for i, (label, mask) in enumerate(rows):
+        y0, x0 = _crop_box(h, w, mask, size)
+        for a, (name, img) in zip(ax[i], panels, strict=True):
+            a.imshow(_display(img[..., y0 : y0 + size[0], x0 : x0 + size[1]].float()).numpy())
+            a.set_title(name if i == 0 else "", fontsize=8)
+            a.set_xticks([])
+            a.set_yticks([])
+        ax[i][0].set_ylabel(label, fontsize=8)
     fig.tight_layout()
     fig.savefig(out / "crops.png", dpi=100)
     plt.close(fig)
+    with_flip_maps = _flip_available()
+    if with_flip_maps:
+        shown = [r for r in results if r.last is not None]
+        fig, ax = plt.subplots(1, len(shown), figsize=(2.6 * len(shown), 2.4), squeeze=False)
+        for a, r in zip(ax[0], shown, strict=True):
+            a.imshow(flip_map(r.last, references[-1]).numpy(), cmap="magma", vmin=0, vmax=1)  # type: ignore[arg-type]
+            a.set_title(f"{r.name}: {flip(r.last, references[-1]):.3f}", fontsize=8)  # type: ignore[arg-type]
+            a.set_xticks([])
+            a.set_yticks([])
+        fig.tight_layout()
+        fig.savefig(out / "flip.png", dpi=100)
+        plt.close(fig)
+    from torchrt.io import write_exr, write_png
+
+    for r in results:
+        for i, img in enumerate(r.outputs or []):
+            write_exr(out / "images" / r.name / f"frame_{i:04d}.exr", {"color": img.float()})
+            write_png(out / "images" / r.name / f"frame_{i:04d}.png", img.float())
     lines = ["# Denoiser evaluation", ""]
     lines += [f"- {k}: {v}" for k, v in setup.items()]
-    lines += ["", f"Means over all frames and over frames {warmup}+ (after {warmup} frames of history).", ""]
-    lines += _table(results, warmup)
-    lines += ["", "![metrics](metrics.png)", "", "![crops of the last frame](crops.png)", "", "## relMSE per frame", ""]
+    if reference_noise is not None:
+        lines += [f"- the references' own temporal noise (RMS of display luminance change): {reference_noise:.4g}; "
+                  "the 'temporal RMS' column has it removed (two independent half references)"]  # fmt: skip
+    lines += ["", "## Over the seeds", "", *_summary_table(summary, len(seeds))]
+    lines += ["", f"## First seed (frames {warmup}+, after {warmup} frames of history)", "", *_table(results, warmup)]
+    lines += ["", "![metrics](metrics.png)", "", "![crops of the last frame](crops.png)", ""]
+    if with_flip_maps:
+        lines += ["![FLIP error maps of the last frame](flip.png)", ""]
+    lines += ["## Parameters", ""]
+    for r in results:
+        lines.append(f"- {r.name}: " + (", ".join(f"{k}={v}" for k, v in r.params.items()) or "none"))
+    lines += ["", "## relMSE per frame (first seed)", ""]
     lines += ["| frame | " + " | ".join(r.name for r in results) + " |", "|" + "---|" * (len(results) + 1)]
     for i in range(len(frames)):
         lines.append(f"| {i} | " + " | ".join(f"{r.per_frame['relmse'][i]:.4g}" for r in results) + " |")
@@ -277,13 +509,17 @@ def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
     src.add_argument("--exr-dir", type=Path, help="a folder of frame_*.exr with reference/frame_*.exr")
     ap.add_argument("--frames", type=int, default=16, help="frames to render (--scene)")
     ap.add_argument("--spp", type=int, default=1, help="samples per pixel of the noisy frames")
-    ap.add_argument("--reference-spp", type=int, default=256, help="samples per pixel of the references")
+    ap.add_argument("--reference-spp", type=int, default=256,
+                    help="samples per pixel of the references (rendered as two independent halves)")  # fmt: skip
+    ap.add_argument("--seeds", default="0", help="comma-separated seeds of the noisy frames (references shared)")
     ap.add_argument("--resolution", help="WIDTHxHEIGHT (default: the scene's)")
     ap.add_argument("--max-depth", type=int, help="path tracer depth (default: the scene's)")
     ap.add_argument("--methods", default="noisy,temporal,atrous,bilateral,svgf",
                     help=f"comma-separated, from: {', '.join(METHODS)}")  # fmt: skip
+    ap.add_argument("--track", help="comma-separated shape names for the lag metric (default: the animated shapes)")
     ap.add_argument("--warmup", type=int, default=8, help="frames of history before the 'after' means")
     ap.add_argument("--crop", type=int, default=0, help="border pixels left out of every metric")
+    ap.add_argument("--no-images", action="store_true", help="skip the EXR and PNG sequences of every method")
     ap.add_argument("--out", type=Path, required=True, help="report folder")
     ap.add_argument("--cache-dir", type=Path, default=Path.home() / ".cache" / "torchrt" / "evaluate")
     ap.add_argument("--backend", default="local", choices=("local", "ray"), help="where frames and methods run")
@@ -303,17 +539,45 @@ def _resolution(text: str | None) -> tuple[int, int] | None:
     return w, h
 
 
+def _seeds(text: str) -> list[int]:
+    try:
+        seeds = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(f"--seeds {text!r}: expected comma-separated integers") from None
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise ValueError(f"--seeds {text!r}: expected distinct integers >= 0")
+    return seeds
+
+
+def check_dependencies(methods: Sequence[str]) -> None:
+    """Refuse, before anything is rendered, methods whose optional dependency is missing; warn about FLIP."""
+    if any(m in OIDN_METHODS for m in methods):
+        try:
+            import pyoidn  # noqa: F401
+        except ImportError:
+            needing = ", ".join(m for m in methods if m in OIDN_METHODS)
+            raise ImportError(f"--methods {needing} need Intel Open Image Denoise: pip install 'torchrt[oidn]' "
+                              "(or leave those methods out)") from None  # fmt: skip
+    if not _flip_available():
+        warnings.warn("flip-evaluator is not installed: no HDR-FLIP column (pip install 'torchrt[oidn]')", stacklevel=2)
+
+
 def _run_methods(
-    backend: Any, frames: list[Frame], refs: list[torch.Tensor], methods: list[str], warmup: int, crop: int
-) -> list[MethodResult]:
+    backend: Any, frames: list[Frame], refs: list[torch.Tensor], methods: list[str], warmup: int, crop: int,
+    halves: list[tuple[torch.Tensor, torch.Tensor]] | None = None, masks: list[torch.Tensor] | None = None,
+    keep_outputs: bool = False,
+) -> list[MethodResult]:  # fmt: skip
     """Each method is an evaluation cell; on Ray the frames go to the object store once."""
     if backend == "local":
-        return evaluate(frames, refs, methods, warmup, crop)
+        return evaluate(frames, refs, methods, warmup, crop, reference_halves=halves, track_masks=masks,
+                        keep_outputs=keep_outputs)  # fmt: skip
 
-    def cell(shared: tuple[list[Frame], list[torch.Tensor]], name: str) -> MethodResult:
-        return evaluate(shared[0], shared[1], [name], warmup, crop, progress=False)[0]
+    def cell(shared: tuple[Any, ...], name: str) -> MethodResult:
+        f, r, hv, mk = shared
+        return evaluate(f, r, [name], warmup, crop, progress=False, reference_halves=hv, track_masks=mk,
+                        keep_outputs=keep_outputs)[0]  # fmt: skip
 
-    return backend.map(cell, methods, shared=(frames, refs), desc="methods")
+    return backend.map(cell, methods, shared=(frames, refs, halves, masks), desc="methods")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -325,6 +589,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if unknown or not methods:
             raise ValueError(f"--methods: unknown {unknown[0] if unknown else '(none)'!r}; "
                              f"available: {', '.join(METHODS)}")  # fmt: skip
+        seeds = _seeds(args.seeds)
+        if args.exr_dir is not None and len(seeds) > 1:
+            raise ValueError("--seeds: an --exr-dir sequence has one noise realisation; give one seed")
+        check_dependencies(methods)
         backend: Any = "local"
         if args.backend == "ray":
             from torchrt.execution import get_backend
@@ -333,28 +601,45 @@ def main(argv: Sequence[str] | None = None) -> int:
         elif args.ray_address:
             raise ValueError("--ray-address needs --backend ray")
         t0 = time.perf_counter()
-        if args.scene:
-            kw = {"max_depth": args.max_depth} if args.max_depth is not None else {}
-            frames, refs = render_frames_and_references(
-                args.scene, args.frames, args.spp, args.reference_spp, args.cache_dir, _resolution(args.resolution),
-                backend=backend, **kw,
-            )  # fmt: skip
-        else:
-            frames, refs = load_exr_sequence(args.exr_dir)
-        t_render = time.perf_counter() - t0
-        results = _run_methods(backend, frames, refs, methods, args.warmup, args.crop)
+        per_seed, masks, tracked, noise = [], None, [], None
+        first: tuple[list[Frame], list[torch.Tensor]] | None = None
+        for k, seed in enumerate(seeds):
+            halves = None
+            if args.scene:
+                kw = {"max_depth": args.max_depth} if args.max_depth is not None else {}
+                frames, refs, halves = render_frames_and_references(
+                    args.scene, args.frames, args.spp, args.reference_spp, args.cache_dir,
+                    _resolution(args.resolution), backend=backend, seed=seed, **kw,
+                )  # fmt: skip
+                names = [n.strip() for n in args.track.split(",")] if args.track else None
+                masks, tracked = track_masks_for(args.scene, frames, names)
+                if noise is None and len(halves) >= 2:
+                    noise = reference_temporal_noise([h[0] for h in halves][args.warmup:],
+                                                     [h[1] for h in halves][args.warmup:], args.crop)  # fmt: skip
+            else:
+                frames, refs = load_exr_sequence(args.exr_dir)
+            per_seed.append(_run_methods(backend, frames, refs, methods, args.warmup, args.crop, halves, masks,
+                                         keep_outputs=k == 0 and not args.no_images))  # fmt: skip
+            if first is None:
+                first = (frames, refs)
+        t_total = time.perf_counter() - t0
         if not isinstance(backend, str):
             backend.close()
     except (ValueError, FileNotFoundError, ImportError) as exc:
         print(f"denoise.evaluate: error: {exc}", file=sys.stderr)
         return 2
+    assert first is not None
+    frames, refs = first
     h, w = refs[0].shape[-2:]
     setup = {"source": args.scene or str(args.exr_dir), "frames": len(frames), "resolution": f"{w}x{h}",
-             "spp": args.spp, "reference_spp": args.reference_spp if args.scene else "given",
+             "spp": args.spp, "reference_spp": f"{args.reference_spp} (two halves)" if args.scene else "given",
+             "seeds": ",".join(map(str, seeds)), "tracked shapes": ", ".join(tracked) or "none",
              "crop": args.crop, "relmse_eps": 0.01, "outliers": "none trimmed",
-             "render_or_load_seconds": round(t_render, 2), "torch": torch.__version__}  # fmt: skip
-    report = write_report(args.out, results, frames, refs, args.warmup, setup)
-    print("\n".join(_table(results, args.warmup)))
+             "render_and_denoise_seconds": round(t_total, 2), "torch": torch.__version__,
+             "threads": torch.get_num_threads()}  # fmt: skip
+    final_masks = masks if args.scene else None
+    report = write_report(args.out, per_seed[0], frames, refs, args.warmup, setup, per_seed, final_masks, noise)
+    print("\n".join(_summary_table(summarize(per_seed, args.warmup), len(seeds))))
     print(f"report: {report}")
     return 0
 

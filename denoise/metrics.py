@@ -23,6 +23,7 @@ References:
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import kornia
@@ -30,7 +31,10 @@ import torch
 
 from torchrt.channels import luminance
 
-__all__ = ["flip", "psnr", "relmse", "ssim", "temporal_error", "to_srgb"]
+__all__ = [
+    "flip", "flip_map", "psnr", "reference_temporal_noise", "relmse", "ssim", "temporal_error", "temporal_rms",
+    "to_srgb",
+]  # fmt: skip
 
 
 
@@ -188,3 +192,76 @@ def temporal_error(results: Sequence[torch.Tensor], references: Sequence[torch.T
     for t in range(1, len(lum_x)):
         total += float(((lum_x[t] - lum_x[t - 1]) - (lum_r[t] - lum_r[t - 1])).abs().mean())
     return total / (len(lum_x) - 1)
+
+
+def _display_luma(x: torch.Tensor, crop: int) -> torch.Tensor:
+    x, _ = _prepare(x, x, crop)
+    return _luma(to_srgb(x)) if x.shape[1] == 3 else _luma(x.clamp(0.0, 1.0))
+
+
+def temporal_rms(
+    results: Sequence[torch.Tensor],
+    halves_a: Sequence[torch.Tensor],
+    halves_b: Sequence[torch.Tensor],
+    crop: int = 0,
+) -> float:
+    """Temporal instability with the references' own noise removed: an RMS of display luminance.
+
+    With ``d_t = x_t - x_{t-1}`` the result's frame-to-frame change and ``a_t``, ``b_t`` the changes of two
+    independent half references (each of half the reference's samples), ::
+
+        T^2 = mean_{t, p} (d_t - a_t) (d_t - b_t),      T = sqrt(max(T^2, 0))
+
+    The two halves' noise is independent of each other and of the result, so the cross terms vanish in
+    expectation and ``E[T^2] = mean (d_t - r_t)^2`` for the exact reference change ``r_t`` (up to the curvature of
+    the display transform, second order in the halves' noise). A reference at any sample count therefore adds no
+    floor, unlike :func:`temporal_error`, which compares against a noisy reference change. Images are clipped to
+    [0, 1], sRGB-encoded and reduced to Rec. 709 luminance, as for :func:`temporal_error`.
+
+    Example:
+        >>> refs = [torch.full((1, 3, 4, 4), v) for v in (0.1, 0.2, 0.3)]
+        >>> temporal_rms(refs, refs, refs)
+        0.0
+    """
+    n = len(results)
+    if n < 2 or len(halves_a) != n or len(halves_b) != n:
+        raise ValueError(f"need three sequences of equal length >= 2, got {n}, {len(halves_a)}, {len(halves_b)}")
+    x = [_display_luma(r, crop) for r in results]
+    a = [_display_luma(r, crop) for r in halves_a]
+    b = [_display_luma(r, crop) for r in halves_b]
+    total = 0.0
+    for t in range(1, n):
+        d = x[t] - x[t - 1]
+        total += float(((d - (a[t] - a[t - 1])) * (d - (b[t] - b[t - 1]))).mean())
+    return math.sqrt(max(total / (n - 1), 0.0))
+
+
+def reference_temporal_noise(
+    halves_a: Sequence[torch.Tensor], halves_b: Sequence[torch.Tensor], crop: int = 0
+) -> float:
+    """RMS of the noise in the frame-to-frame change of the averaged reference ``(a + b) / 2``.
+
+    ``(a_t - b_t) / 2`` is the averaged reference's noise in frame ``t`` (each half's noise has equal variance), so
+    the change's noise is estimated by ``((a_t - b_t) - (a_{t-1} - b_{t-1})) / 2``: the floor that
+    :func:`temporal_error` has against that reference, and that :func:`temporal_rms` removes.
+    """
+    n = len(halves_a)
+    if n < 2 or len(halves_b) != n:
+        raise ValueError(f"need two sequences of equal length >= 2, got {n} and {len(halves_b)}")
+    a = [_display_luma(r, crop) for r in halves_a]
+    b = [_display_luma(r, crop) for r in halves_b]
+    total = 0.0
+    for t in range(1, n):
+        total += float((((a[t] - b[t]) - (a[t - 1] - b[t - 1])) / 2).square().mean())
+    return math.sqrt(total / (n - 1))
+
+
+def flip_map(x: torch.Tensor, ref: torch.Tensor, ppd: float = 67.0) -> torch.Tensor:
+    """(H, W) HDR-FLIP error map of the first image of the batch (``flip_evaluator``; 0 = identical)."""
+    import flip_evaluator
+
+    def hwc(t: torch.Tensor) -> object:
+        return t[0].permute(1, 2, 0).float().clamp_min(0.0).contiguous().cpu().numpy()
+
+    err, _, _ = flip_evaluator.evaluate(hwc(ref), hwc(x), "HDR", applyMagma=False, parameters={"ppd": float(ppd)})
+    return torch.as_tensor(err).reshape(err.shape[0], err.shape[1])

@@ -155,8 +155,10 @@ class RenderOutput(Mapping[str, torch.Tensor]):
 
 
 def _all_finite(x: torch.Tensor) -> bool:
-    """Whether every value of ``x`` is finite: one sum (NaN and inf propagate into it), and the elementwise test
-    only when the sum is not finite (a NaN or inf, or an overflow of the sum itself)."""
+    """Whether every value of ``x`` is finite, by one sum (NaN and inf propagate into it).
+
+    The elementwise test runs only when the sum is not finite (a NaN or inf, or an overflow of the sum itself).
+    """
     if bool(torch.isfinite(x.sum())):
         return True
     return bool(torch.isfinite(x).all())

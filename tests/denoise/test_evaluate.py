@@ -72,6 +72,62 @@ def test_a_scene_is_rendered_with_references_and_cached(tmp_path):
             "--cache-dir", str(tmp_path / "cache")]  # fmt: skip
     assert main(args) == 0
     cached = sorted((tmp_path / "cache").rglob("frame_*.exr"))
-    assert len(cached) == 6  # three frames and three references
+    assert len(cached) == 9  # three frames and the two half references of each
     assert main(args) == 0  # the second run reads them back
     assert sorted((tmp_path / "cache").rglob("frame_*.exr")) == cached
+
+
+def test_seeds_halves_lag_images_and_parameters(tmp_path):
+    """Two seeds share references; the noise-free temporal metric, the lag on the moving ball, every output file."""
+    out = tmp_path / "eval"
+    args = ["--scene", "scenes/animated_room.json", "--frames", "4", "--resolution", "24x18", "--reference-spp", "8",
+            "--max-depth", "2", "--methods", "noisy,svgf,asvgf", "--warmup", "1", "--seeds", "0,1",
+            "--out", str(out), "--cache-dir", str(tmp_path / "cache")]  # fmt: skip
+    assert main(args) == 0
+    data = json.loads((out / "results.json").read_text())
+    summary = data["summary"]
+    assert set(summary) == {"noisy", "svgf", "asvgf"}
+    for stats in summary.values():
+        assert stats["relmse"]["std"] > 0  # two noise realisations
+        assert {"temporal", "temporal_rms", "lag", "seconds"} <= set(stats)
+    assert data["reference_temporal_noise"] > 0
+    assert len(data["per_seed"]) == 2
+    assert data["methods"]["asvgf"]["params"]["params.reject_gradients"] is True
+    for name in ("report.md", "metrics.png", "crops.png"):
+        assert (out / name).is_file(), name
+    assert len(list((out / "images" / "svgf").glob("frame_*.exr"))) == 4
+    assert len(list((out / "images" / "svgf").glob("frame_*.png"))) == 4
+    text = (out / "report.md").read_text()
+    assert "moving ball" in text and "## Parameters" in text and "+-" in text
+    refs = sorted(p.name for p in (tmp_path / "cache").iterdir() if "seed" not in p.name)
+    assert len(refs) == 2  # the two reference halves, shared by both seeds
+
+
+def test_missing_optional_dependencies_are_refused_before_rendering(tmp_path, monkeypatch, capsys):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "pyoidn", None)
+    args = ["--scene", "scenes/animated_room.json", "--frames", "2", "--methods", "noisy,temporal_oidn",
+            "--out", str(tmp_path / "o"), "--cache-dir", str(tmp_path / "cache")]  # fmt: skip
+    assert main(args) == 2
+    assert "temporal_oidn need Intel Open Image Denoise" in capsys.readouterr().err
+    assert not (tmp_path / "cache").exists()  # nothing was rendered
+
+
+def test_exr_folders_of_other_renderers(sequence, tmp_path):
+    """pbrt-v4's layer names (Albedo, Ns, P) and Mitsuba's (sh_normal) read as torchrt's; no motion warns."""
+    from torchrt.io import write_exr
+
+    frames, refs = sequence(3)
+    src = tmp_path / "pbrt"
+    (src / "reference").mkdir(parents=True)
+    for i, (f, r) in enumerate(zip(frames, refs, strict=True)):
+        position = torch.cat([torch.zeros_like(f["depth"]), torch.zeros_like(f["depth"]), -f["depth"]], 1)
+        write_exr(src / f"frame_{i:04d}.exr", {"color": f["color"], "Albedo": f["albedo"], "Ns": f["normal"],
+                                               "P": position})  # fmt: skip
+        write_exr(src / "reference" / f"frame_{i:04d}.exr", {"color": r})
+    with pytest.warns(UserWarning, match="without a 'motion' layer"):
+        loaded, _ = load_exr_sequence(src)
+    assert {"albedo", "normal", "depth"} <= set(loaded[0])
+    torch.testing.assert_close(loaded[1]["depth"], frames[1]["depth"].float())
+    torch.testing.assert_close(loaded[1]["normal"], frames[1]["normal"].float())

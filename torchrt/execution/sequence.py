@@ -10,6 +10,7 @@ skipped on a rerun (references the same way, under ``cache_dir``).
 
 from __future__ import annotations
 
+import hashlib
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,12 +36,16 @@ class FrameSequence:
         frames: frame indices.
         outputs: per frame, the RenderOutput (noisy colour and G-buffer channels).
         references: per frame, the converged colour (1,3,H,W), or None when not requested.
+        reference_halves: per frame, two independent renders ``(a, b)`` of half the reference's
+            samples each, whose mean is ``references`` (with ``reference_halves=True``); metrics
+            that multiply ``x - a`` by ``x - b`` cancel the references' own noise.
     """
 
     scene: str
     frames: list[int]
     outputs: list[RenderOutput]
     references: list[torch.Tensor] | None
+    reference_halves: list[tuple[torch.Tensor, torch.Tensor]] | None = None
 
     def channel(self, name: str) -> torch.Tensor:
         """(T,C,H,W): one channel of every frame, stacked along the batch axis."""
@@ -68,6 +73,8 @@ def render_sequence(
     overrides: dict[str, Any] | None = None,
     progress: bool = True,
     seed: int = 0,
+    reference_seed: int | None = None,
+    reference_halves: bool = False,
     **render_kwargs: Any,
 ) -> FrameSequence:
     """Render the frames of an animated scene file at ``spp`` (1 by default), with references on request.
@@ -80,6 +87,11 @@ def render_sequence(
             ``seed + 7919`` (independent noise), cached under ``cache_dir``.
         out_dir: write ``frame_0000.exr ...`` here as frames complete; a rerun reads them back.
         cache_dir: folder of the references (default ``~/.cache/torchrt/sequences``).
+        reference_seed: the references' seed (default ``seed + 7919``); give the same one to share
+            references between sequences of different ``seed``.
+        reference_halves: render the reference as two independent halves of ``reference_spp / 2``
+            samples (seeds ``reference_seed`` and ``reference_seed + 7919``), kept in
+            ``reference_halves``; ``references`` is their mean.
         backend: ``"local"``, ``"ray"`` or a :class:`~torchrt.execution.Backend`.
         overrides: :func:`torchrt.load_scene` overrides (``resolution``, ...).
         progress: progress bars over frames.
@@ -104,12 +116,26 @@ def render_sequence(
         raise ValueError(f"{path}: frames {bad} are outside the animation's {count} frames [0, {count})")
     outputs = render_frames(path, frames, spp, backend, out_dir=out_dir, overrides=overrides, progress=progress,
                             seed=seed, **render_kwargs)  # fmt: skip
-    refs = None
+    refs, halves = None, None
     if reference_spp is not None:
         cache = Path(cache_dir) if cache_dir is not None else Path.home() / ".cache" / "torchrt" / "sequences"
-        key = digest("sequence references", str(path.resolve()), overrides or {}, render_kwargs, seed, length=12)
-        folder = cache / f"{path.stem}-{reference_spp}spp-{key}"
-        ref_out = render_frames(path, frames, reference_spp, backend, out_dir=folder, overrides=overrides,
-                                progress=progress, seed=seed + REFERENCE_SEED_OFFSET, **render_kwargs)  # fmt: skip
-        refs = [o["color"] for o in ref_out]
-    return FrameSequence(str(path), frames, outputs, refs)
+        ref_seed = seed + REFERENCE_SEED_OFFSET if reference_seed is None else int(reference_seed)
+        if reference_halves and reference_spp < 2:
+            raise ValueError(f"reference_halves needs reference_spp >= 2, got {reference_spp}")
+        parts = [(reference_spp, ref_seed)] if not reference_halves else [
+            (reference_spp // 2, ref_seed), (reference_spp - reference_spp // 2, ref_seed + REFERENCE_SEED_OFFSET)]
+        rendered = []
+        for part_spp, part_seed in parts:
+            key = digest("sequence references", str(path.resolve()), hashlib.sha256(path.read_bytes()).hexdigest(),
+                         overrides or {}, render_kwargs, part_seed, length=12)  # fmt: skip
+            folder = cache / f"{path.stem}-{part_spp}spp-{key}"
+            out = render_frames(path, frames, part_spp, backend, out_dir=folder, overrides=overrides,
+                                progress=progress, seed=part_seed, **render_kwargs)  # fmt: skip
+            rendered.append([o["color"] for o in out])
+        if reference_halves:
+            (n_a, _), (n_b, _) = parts
+            halves = list(zip(rendered[0], rendered[1], strict=True))
+            refs = [(a * n_a + b * n_b) / (n_a + n_b) for a, b in halves]
+        else:
+            refs = rendered[0]
+    return FrameSequence(str(path), frames, outputs, refs, halves)

@@ -52,13 +52,16 @@ class BuildNative(build_ext):
     def build_extension(self, ext: Extension) -> None:
         """Build ``ext``, first with the host-specific flags."""
         base = list(ext.extra_compile_args)
-        try:
-            arch = list(flags(KERNELS[ext.name][0])["NATIVE_ARCH_ARGS"])  # type: ignore[call-overload]
-            ext.extra_compile_args = base + arch
-            super().build_extension(ext)
-        except Exception:
-            ext.extra_compile_args = base
-            super().build_extension(ext)
+        f = flags(KERNELS[ext.name][0])
+        alternatives = [a for a in (f["NATIVE_ARCH_ARGS"], f.get("FALLBACK_ARCH_ARGS"), []) if a is not None]
+        for i, arch in enumerate(alternatives):
+            ext.extra_compile_args = base + list(arch)  # type: ignore[call-overload]
+            try:
+                super().build_extension(ext)
+                return
+            except Exception:
+                if i == len(alternatives) - 1:
+                    raise
 
 
 class BuildPyWithScenes(build_py):

@@ -38,6 +38,7 @@ exec((_HERE / "csrc" / "flags.py").read_text(), _FLAGS)  # constants only (the f
 SOURCE = _HERE / "csrc" / str(_FLAGS["SOURCE"])
 COMPILE_ARGS: list[str] = list(_FLAGS["COMPILE_ARGS"])  # type: ignore[call-overload]
 NATIVE_ARCH_ARGS: list[str] = list(_FLAGS["NATIVE_ARCH_ARGS"])  # type: ignore[call-overload]
+FALLBACK_ARCH_ARGS: list[str] = list(_FLAGS.get("FALLBACK_ARCH_ARGS", []))  # type: ignore[call-overload]
 LINK_ARGS: list[str] = list(_FLAGS["LINK_ARGS"])  # type: ignore[call-overload]
 _ABI_VERSION = 1
 _P, _I, _F = ctypes.c_void_p, ctypes.c_int, ctypes.c_float
@@ -83,7 +84,7 @@ def _compile(out: Path, want: str) -> str | None:
         return "no C++ compiler found (set CXX, or install g++)"
     out.parent.mkdir(parents=True, exist_ok=True)
     errors = []
-    for arch in (list(NATIVE_ARCH_ARGS), []):
+    for arch in (NATIVE_ARCH_ARGS, FALLBACK_ARCH_ARGS, []):
         with tempfile.NamedTemporaryFile(dir=out.parent, suffix=".so", delete=False) as tmp:
             tmp_path = Path(tmp.name)
         cmd = [cxx, *COMPILE_ARGS, *arch, "-fPIC", "-shared", f'-DDN_SOURCE_HASH="{want}"', str(SOURCE),

@@ -296,7 +296,12 @@ show(seq.references[-1], ax[3], "reference")""",
     ("md", "## Every method on the same frames, scored against the references"),
     (
         "code",
-        """methods = ["noisy", "temporal", "atrous", "bilateral", "svgf"] + ([] if QUICK else ["oidn"])
+        """try:
+    import pyoidn  # noqa: F401
+    with_oidn = True
+except ImportError:
+    with_oidn = False
+methods = ["noisy", "temporal", "atrous", "bilateral", "svgf", "asvgf"] + (["oidn", "temporal_oidn"] if with_oidn else [])
 results = evaluate([dict(o.items()) for o in seq.outputs], seq.references, methods,
                    warmup=min(8, FRAMES - 2), progress=False)
 fig, ax = plt.subplots(1, 2, figsize=(12, 4))
@@ -306,7 +311,24 @@ ax[0].set_title("relMSE per frame"); ax[0].set_xlabel("frame"); ax[0].legend()
 ax[1].bar([r.name for r in results], [r.temporal.get("all", 0) for r in results])
 ax[1].set_title("temporal error (flicker against the reference)")
 for r in results:
-    print(f"{r.name:10s} relMSE {r.mean('relmse'):.4f}  s/frame {sum(r.seconds) / len(r.seconds):.3f}")""",
+    print(f"{r.name:14s} relMSE {r.mean('relmse'):.4f}  s/frame {sum(r.seconds) / len(r.seconds):.3f}")""",
+    ),
+    (
+        "md",
+        """## The denoised images side by side (last frame)
+
+Each method's output beside the noisy input and the reference. The temporal methods have seen the whole
+sequence; `asvgf` drops history where the shading changed (the moving ball's shadow), `temporal_oidn` hands
+SVGF's accumulated colour to OIDN.""",
+    ),
+    (
+        "code",
+        """panels = [("noisy 1 spp", seq.outputs[-1]["color"])] + [(r.name, r.last) for r in results if r.name != "noisy"]
+panels.append(("reference", seq.references[-1]))
+fig, ax = plt.subplots(1, len(panels), figsize=(2.4 * len(panels), 2.4))
+for a, (name, img) in zip(ax, panels):
+    show(img, a, name)
+fig.tight_layout()""",
     ),
 ]
 

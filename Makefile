@@ -7,11 +7,14 @@ STAMP := $(VENV)/.setup-stamp
 .PHONY: setup render test test-slow lint bench clean
 
 # torch==2.13.0 (CPU wheel on local disk) goes in first, so that no dependency pulls a CUDA build.
-# The editable install also compiles the native ray kernel (setup.py, about 3 s).
-$(STAMP): pyproject.toml setup.py torchrt/geometry/csrc/rays.cpp torchrt/geometry/csrc/flags.py
+# Where pip would pull the CUDA build instead: make setup TORCH_INDEX=https://download.pytorch.org/whl/cpu
+# The editable install also compiles the native kernels (setup.py, about 4 s).
+TORCH_INDEX ?=
+$(STAMP): pyproject.toml setup.py torchrt/geometry/csrc/rays.cpp torchrt/geometry/csrc/flags.py \
+		denoise/csrc/filters.cpp denoise/csrc/flags.py
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet torch==2.13.0
+	$(BIN)/pip install --quiet torch==2.13.0 $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))
 	$(BIN)/pip install --quiet -e '.[test,bench]'
 	touch $(STAMP)
 

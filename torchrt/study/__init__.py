@@ -17,10 +17,18 @@ topic, as the talk orders them:
 """
 
 from torchrt.study.core import DEFAULT_CACHE, LessonResult, reference
-from torchrt.study.patterns import high_frequency_fraction, is_net, l2_star_discrepancy, pattern_image
+from torchrt.study.patterns import (
+    high_frequency_fraction,
+    is_net,
+    l2_star_discrepancy,
+    pattern_image,
+    power_spectrum,
+    radial_power_spectrum,
+)
 from torchrt.study.registry import LESSONS, PLUGIN_GROUP, all_lessons, format_table, run_study, to_json
 
 __all__ = [
     "DEFAULT_CACHE", "LESSONS", "PLUGIN_GROUP", "LessonResult", "all_lessons", "format_table",
-    "high_frequency_fraction", "is_net", "l2_star_discrepancy", "pattern_image", "reference", "run_study", "to_json",
+    "high_frequency_fraction", "is_net", "l2_star_discrepancy", "pattern_image", "power_spectrum",
+    "radial_power_spectrum", "reference", "run_study", "to_json",
 ]  # fmt: skip

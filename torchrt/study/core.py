@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -105,6 +106,41 @@ def variance_over_seeds(
     """Mean squared error against ``ref`` averaged over ``seeds`` renders."""
     imgs = (image(scene, res, spp, sampler, base_seed + s, integrator, **options) for s in range(seeds))
     return sum(mse(i, ref) for i in imgs) / seeds
+
+
+def timed_variance_over_seeds(
+    scene: str, res: tuple[int, int], spp: int, seeds: int, ref: torch.Tensor, integrator: str,
+    sampler: str = "independent", base_seed: int = 0, scene_options: dict[str, object] | None = None,
+    **options: object,
+) -> tuple[float, float]:  # fmt: skip
+    """:func:`variance_over_seeds` (the same images) and the seconds per sample of the renders.
+
+    The scene is loaded and built once and rendered once at 1 spp before timing (caches of light sets and
+    material tables, first-call costs); each seed's render is then timed alone in this process, and the
+    median divided by ``spp x pixels`` is the time per sample. ``efficiency_ratio`` turns two such pairs
+    into the equal-time comparison.
+    """
+    scene_obj = load_builtin(scene, resolution=res, **(scene_options or {}))
+    scene_obj.build()
+    kw = {"integrator": integrator, "sampler": sampler, **options}
+    render(scene_obj, spp=1, seed=base_seed, **kw)  # warm-up
+    errors, times = [], []
+    for s in range(seeds):
+        t0 = time.perf_counter()
+        img = render(scene_obj, spp=spp, seed=base_seed + s, **kw)["color"]
+        times.append(time.perf_counter() - t0)
+        errors.append(mse(img, ref))
+    times.sort()
+    return sum(errors) / seeds, times[len(times) // 2] / (spp * res[0] * res[1])
+
+
+def efficiency_ratio(variance_a: float, seconds_a: float, variance_b: float, seconds_b: float) -> float:
+    """How many times more work ``a`` needs than ``b`` for the same error: ``(Var_a t_a) / (Var_b t_b)``.
+
+    Monte Carlo efficiency is ``1 / (Var t)`` (variance times time per sample; Veach 1997, Sec. 2.5.2): with
+    equal time the variance ratio of the two is this number. Above 1, ``b`` wins at equal time.
+    """
+    return (variance_a * seconds_a) / max(variance_b * seconds_b, 1e-300)
 
 
 def mse(a: torch.Tensor, b: torch.Tensor) -> float:

@@ -14,15 +14,16 @@ from torchrt.study.core import (
     LessonResult,
     ao_image,
     ao_setup,
+    efficiency_ratio,
     light_setup,
     loglog_slope,
     reference,
-    variance_over_seeds,
+    timed_variance_over_seeds,
 )
 
 __all__ = [
     "high_frequency_fraction", "is_net", "l2_star_discrepancy", "lesson_l5", "lesson_l6", "lesson_l7", "lesson_l8",
-    "lesson_l13", "pattern_image",
+    "lesson_l13", "pattern_image", "power_spectrum", "radial_power_spectrum",
 ]  # fmt: skip
 
 
@@ -34,17 +35,23 @@ def lesson_l5(quick: bool = False, cache_dir: Path | None = None) -> LessonResul
     scene = "bunny_skinny_light"
     ref = reference(scene, res, ref_spp, cache_dir, integrator="direct")
     spps = [2, 4, 8, 16]
-    out = {name: [variance_over_seeds(scene, res, n, seeds, ref, "direct", sampler=name, base_seed=200) for n in spps]
-           for name in ("independent", "sobol")}  # fmt: skip
+    timed = {name: [timed_variance_over_seeds(scene, res, n, seeds, ref, "direct", sampler=name, base_seed=200)
+                    for n in spps] for name in ("independent", "sobol")}  # fmt: skip
+    out = {name: [v for v, _ in rows] for name, rows in timed.items()}
     ratio = out["independent"][-1] / out["sobol"][-1]
+    eff = efficiency_ratio(*timed["independent"][-1], *timed["sobol"][-1])
     slopes = {k: loglog_slope(spps, [math.sqrt(v) for v in vs]) for k, vs in out.items()}
     halve = {k: 2 ** (-1 / v) for k, v in slopes.items()}  # sample-count factor that halves the RMSE
-    fig = (f"variance {ratio:.2f}x lower at 16 spp; RMSE slope independent {slopes['independent']:.2f}, "
+    fig = (f"variance {ratio:.2f}x lower at 16 spp (equal time {eff:.2f}x); "
+           f"RMSE slope independent {slopes['independent']:.2f}, "
            f"sobol {slopes['sobol']:.2f} ({halve['sobol']:.1f}x rays to halve the error)")  # fmt: skip
     seed = "variance 2.57x lower; ~2.5x rays to halve error (instead of 4x)"
     return LessonResult("L5", f"{scene}, direct lighting", seed,
                         fig, ratio > 1.2 and slopes["sobol"] < slopes["independent"],
-                        {"variance_ratio_16spp": ratio, "error_slope_independent": slopes["independent"],
+                        {"variance_ratio_16spp": ratio, "efficiency_ratio_16spp": eff,
+                         "seconds_per_sample_independent": timed["independent"][-1][1],
+                         "seconds_per_sample_sobol": timed["sobol"][-1][1],
+                         "error_slope_independent": slopes["independent"],
                          "error_slope_sobol": slopes["sobol"], "rays_to_halve_error_sobol": halve["sobol"]},
                         time.perf_counter() - t0, res[0] * res[1] * 3 * seeds * 2 * sum(spps))  # fmt: skip
 
@@ -125,6 +132,64 @@ def high_frequency_fraction(err: torch.Tensor) -> float:
     fx = (torch.arange(w) - w // 2).double() / w
     r = torch.sqrt(fy[:, None] ** 2 + fx[None, :] ** 2)
     return float(f[r > 0.25].sum() / f.sum().clamp(min=1e-300))
+
+
+def power_spectrum(err: torch.Tensor) -> torch.Tensor:
+    """The centred periodogram ``|FFT(e - mean e)|^2 / (H W)`` of an (H, W) error image (float64).
+
+    The zero frequency sits at ``(H // 2, W // 2)`` (``fftshift``); the mean is removed, so that
+    entry is 0. White noise of variance ``s^2`` has an expected value of ``s^2`` at every other
+    frequency, so spectra of images of different sizes compare directly.
+
+    Example:
+        >>> s = power_spectrum(torch.tensor([[1.0, -1.0], [1.0, -1.0]]))
+        >>> s.tolist()  # all the energy at the horizontal Nyquist frequency
+        [[0.0, 0.0], [4.0, 0.0]]
+    """
+    if err.ndim != 2:
+        raise ValueError(f"err must be an (H, W) image, got shape {list(err.shape)}")
+    e = err.double() - err.double().mean()
+    return torch.fft.fftshift(torch.fft.fft2(e)).abs() ** 2 / e.numel()
+
+
+def radial_power_spectrum(err: torch.Tensor | list[torch.Tensor], bins: int = 16) -> tuple[torch.Tensor, torch.Tensor]:
+    """Radially averaged power spectrum of an error image, or the mean over several (the L8 plot).
+
+    Frequencies are in cycles per pixel, radius ``sqrt(fx^2 + fy^2)`` over ``(0, 0.5]`` (0.5 is
+    the Nyquist frequency along an axis; the corners beyond it are left out) cut into ``bins``
+    equal rings. Blue noise has little power in the low rings and most in the high ones; white
+    noise is flat.
+
+    Args:
+        err: an (H, W) error image, or a list of same-sized ones whose spectra are averaged
+            (one periodogram is noisy: averaging renders with different seeds steadies it).
+        bins: number of rings.
+
+    Returns:
+        ``(frequency, power)``: the ring centres and the mean power in each ring (float64, length
+        ``bins``; a ring that holds no frequency of a small image is NaN).
+
+    Example:
+        >>> f, p = radial_power_spectrum(torch.ones(8, 8), bins=4)
+        >>> f.tolist(), p.tolist()
+        ([0.0625, 0.1875, 0.3125, 0.4375], [0.0, 0.0, 0.0, 0.0])
+    """
+    imgs = err if isinstance(err, list) else [err]
+    if not imgs:
+        raise ValueError("err must hold at least one image")
+    if bins < 1:
+        raise ValueError(f"bins must be >= 1, got {bins}")
+    spec = sum(power_spectrum(e) for e in imgs) / len(imgs)
+    h, w = spec.shape
+    fy = (torch.arange(h) - h // 2).double() / h
+    fx = (torch.arange(w) - w // 2).double() / w
+    r = torch.sqrt(fy[:, None] ** 2 + fx[None, :] ** 2)
+    keep = (r > 0) & (r <= 0.5)
+    ring = (r[keep] / 0.5 * bins).ceil().long().clamp(1, bins) - 1
+    total = torch.zeros(bins, dtype=torch.float64).index_add_(0, ring, spec[keep])
+    count = torch.zeros(bins, dtype=torch.float64).index_add_(0, ring, torch.ones_like(spec[keep]))
+    freq = (torch.arange(bins, dtype=torch.float64) + 0.5) * 0.5 / bins
+    return freq, total / count
 
 
 def lesson_l8(quick: bool = False, cache_dir: Path | None = None) -> LessonResult:

@@ -11,11 +11,13 @@ from torchrt.study.core import (
     LessonResult,
     ao_image,
     ao_setup,
+    efficiency_ratio,
     image,
     light_setup,
     loglog_slope,
     mse,
     reference,
+    timed_variance_over_seeds,
     variance_over_seeds,
 )
 
@@ -76,13 +78,18 @@ def lesson_l3(quick: bool = False, cache_dir: Path | None = None) -> LessonResul
     res, ref_spp, seeds = light_setup(quick)
     scene = "two_sphere_lights"
     ref = reference(scene, res, ref_spp, cache_dir, integrator="direct", light_sampler="power", **LIGHT_OPTIONS)
-    var = {m: variance_over_seeds(scene, res, 4, seeds, ref, "direct", sphere_sampling=m, light_sampler="uniform",
-                        base_seed=400, **LIGHT_OPTIONS) for m in ("area", "cone")}  # fmt: skip
+    timed = {m: timed_variance_over_seeds(scene, res, 4, seeds, ref, "direct", sphere_sampling=m,
+                                          light_sampler="uniform", base_seed=400, **LIGHT_OPTIONS)
+             for m in ("area", "cone")}  # fmt: skip
+    var = {m: v for m, (v, _) in timed.items()}
     ratio = var["area"] / var["cone"]
-    fig = f"variance {var['area']:.4f} -> {var['cone']:.4f} ({ratio:.2f}x)"
+    eff = efficiency_ratio(*timed["area"], *timed["cone"])
+    fig = (f"variance {var['area']:.4f} -> {var['cone']:.4f} ({ratio:.2f}x); equal time {eff:.2f}x "
+           f"({timed['cone'][1] / timed['area'][1]:.2f}x the time per sample)")  # fmt: skip
     return LessonResult("L3", f"{scene}, 4 spp, uniform light choice", "variance 0.0888 -> 0.0306 (2.90x)", fig,
                         ratio > 1.2, {"variance_area": var["area"], "variance_cone": var["cone"],
-                                      "variance_ratio": ratio},
+                                      "variance_ratio": ratio, "seconds_per_sample_area": timed["area"][1],
+                                      "seconds_per_sample_cone": timed["cone"][1], "efficiency_ratio": eff},
                         time.perf_counter() - t0, res[0] * res[1] * 3 * seeds * 8)  # fmt: skip
 
 
@@ -92,14 +99,17 @@ def lesson_l4(quick: bool = False, cache_dir: Path | None = None) -> LessonResul
     res, ref_spp, seeds = light_setup(quick)
     scene = "two_sphere_lights"
     ref = reference(scene, res, ref_spp, cache_dir, integrator="direct", light_sampler="power", **LIGHT_OPTIONS)
-    var = {m: variance_over_seeds(scene, res, 4, seeds, ref, "direct", light_sampler=m, base_seed=500, **LIGHT_OPTIONS)
-           for m in ("uniform", "bvh")}  # fmt: skip
+    timed = {m: timed_variance_over_seeds(scene, res, 4, seeds, ref, "direct", light_sampler=m, base_seed=500,
+                                          **LIGHT_OPTIONS) for m in ("uniform", "bvh")}  # fmt: skip
+    var = {m: v for m, (v, _) in timed.items()}
+    eff = efficiency_ratio(*timed["uniform"], *timed["bvh"])
     var_area = variance_over_seeds(scene, res, 4, seeds, ref, "direct", light_sampler="uniform", sphere_sampling="area",
                          base_seed=500, **LIGHT_OPTIONS)  # fmt: skip
     ratio = var["uniform"] / var["bvh"]
     both = var_area / var["bvh"]
     numbers = {"variance_uniform": var["uniform"], "variance_bvh": var["bvh"], "variance_ratio": ratio,
-               "l3_l4_together": both}  # fmt: skip
+               "l3_l4_together": both, "seconds_per_sample_uniform": timed["uniform"][1],
+               "seconds_per_sample_bvh": timed["bvh"][1], "efficiency_ratio": eff}  # fmt: skip
     counts = [16, 256] if quick else [16, 256, 4096]
     growth = []
     for count in counts:
@@ -114,7 +124,8 @@ def lesson_l4(quick: bool = False, cache_dir: Path | None = None) -> LessonResul
         growth.append(v["uniform"] / v["bvh"])
         numbers[f"many_lights_{count}_ratio"] = growth[-1]
     fig = (
-        f"variance {var['uniform']:.4f} -> {var['bvh']:.4f} ({ratio:.2f}x); L3+L4 together {both:.1f}x; "
+        f"variance {var['uniform']:.4f} -> {var['bvh']:.4f} ({ratio:.2f}x; equal time {eff:.2f}x); "
+        f"L3+L4 together {both:.1f}x; "
         "many lights uniform/BVH " + ", ".join(f"{c}: {g:.1f}x" for c, g in zip(counts, growth, strict=True))
     )
     return LessonResult("L4", f"{scene}, 4 spp; many_lights", "variance 0.0306 -> 0.0124 (2.46x); L3+L4 together 7.1x",

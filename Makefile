@@ -39,5 +39,11 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_light_bvh.py
 	$(BIN)/python benchmarks/bench_paths.py
 
+# Executed copies of the notebooks, outputs included, in docs/notebooks/ (quick mode; needs the docs extra).
+.PHONY: notebooks-html
+notebooks-html: $(STAMP)
+	$(BIN)/python -c "import nbconvert" 2>/dev/null || $(BIN)/pip install --quiet -e '.[docs]'
+	$(BIN)/python scripts/make_notebooks_html.py
+
 clean:
 	rm -rf $(VENV) out

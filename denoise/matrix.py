@@ -120,16 +120,18 @@ def sampler_denoiser_matrix(
         path = Path(scene) if Path(scene).is_file() else SCENES_DIR / str(scene)
         common: dict[str, Any] = {"overrides": {"resolution": list(resolution)}, "progress": False,
                                   "max_depth": max_depth, "hide_emitters": True}  # fmt: skip
+        # one reference per scene (the default sampler), shared by every spp and sampler
+        ref = torchrt.render_sequence(path, range(frames), 1, reference_spp=reference_spp, cache_dir=cache,
+                                      seed=seed, reference_seed=REFERENCE_SEED_OFFSET, reference_halves=True,
+                                      **common)  # fmt: skip
+        assert ref.references is not None and ref.reference_halves is not None
         for spp in spps:
             for sampler in samplers:
-                seq = torchrt.render_sequence(path, range(frames), spp, reference_spp=reference_spp,
-                                              cache_dir=cache, seed=seed, reference_seed=REFERENCE_SEED_OFFSET,
-                                              reference_halves=True, sampler=sampler, **common)  # fmt: skip
-                assert seq.references is not None and seq.reference_halves is not None
+                seq = torchrt.render_sequence(path, range(frames), spp, seed=seed, sampler=sampler, **common)
                 noisy = [dict(o.items()) for o in seq.outputs]
-                results = evaluate(noisy, seq.references, methods, warmup=warmup, progress=False,
-                                   reference_halves=seq.reference_halves)  # fmt: skip
-                hf = _high_frequency(noisy, seq.references, warmup)
+                results = evaluate(noisy, ref.references, methods, warmup=warmup, progress=False,
+                                   reference_halves=ref.reference_halves)  # fmt: skip
+                hf = _high_frequency(noisy, ref.references, warmup)
                 for r in results:
                     cells.append(MatrixCell(path.stem, spp, sampler, r.name, r.mean("relmse", warmup),
                                             r.mean("flip", warmup), r.temporal.get("rms_after_warmup", float("nan")),

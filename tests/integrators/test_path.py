@@ -218,3 +218,15 @@ def test_glass_sphere_under_uniform_sky_is_invisible_on_average() -> None:
     scene.materials[0] = parse_material({"type": "dielectric", "int_ior": 1.5}, "m")
     out = render(scene, spp=64, integrator="path", max_depth=-1)
     assert abs(float(out["color"].mean()) - 1.0) < 0.02
+
+
+def test_hidden_emitters_leave_nothing_in_the_emission_channel() -> None:
+    """The emission channel is what the colour holds of the first hit's emission: zero where emitters are hidden,
+    so that ``color - emission`` (what denoisers demodulate) stays the lighting either way."""
+    scene = Scene()
+    scene.add_sphere([0.0, 0.0, 0.0], 1.0, emitter=parse_emitter({"type": "area", "radiance": 3.0}, "e", ("area",)))
+    scene.camera = PerspectiveCamera.from_look_at([0, 0, 4], [0, 0, 0], [0, 1, 0], 10.0, 4, 4)  # sees only the light
+    seen = render(scene, spp=2, max_depth=3)
+    hidden = render(scene, spp=2, max_depth=3, hide_emitters=True)
+    torch.testing.assert_close(seen["emission"], torch.full_like(seen["emission"], 3.0))
+    assert float(hidden["emission"].abs().max()) == 0.0

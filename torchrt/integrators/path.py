@@ -173,7 +173,8 @@ def shade_path(
             w = torch.ones_like(pdf_l)
         contrib = beta * le * (w * counted.to(dt))[:, None]
         if depth == 0:
-            gbuf = _gbuffer(si, d, origin, forward, materials, le)
+            # the emission channel is what the colour holds of the first hit's emission: nothing when hidden
+            gbuf = _gbuffer(si, d, origin, forward, materials, torch.zeros_like(le) if options.hide_emitters else le)
             if options.hide_emitters:
                 contrib = torch.zeros_like(contrib)
         elif options.hide_specular_emitters:

@@ -205,8 +205,8 @@ def lesson_l19(quick: bool = False, cache_dir: Path | None = None) -> LessonResu
 
     t0 = time.perf_counter()
     if quick:
-        kw: dict[str, Any] = {"scenes": ("animated_room.json",), "spps": (1,), "frames": 5, "warmup": 2,
-                              "resolution": (32, 24), "reference_spp": 16, "samplers": ("independent", "zsobol")}
+        kw: dict[str, Any] = {"scenes": ("animated_room.json",), "spps": (1,), "frames": 6, "warmup": 2,
+                              "resolution": (48, 36), "reference_spp": 64, "samplers": ("independent", "zsobol")}
     else:
         kw = {}
     cache = Path(cache_dir) / "l19" if cache_dir is not None else None
@@ -214,12 +214,14 @@ def lesson_l19(quick: bool = False, cache_dir: Path | None = None) -> LessonResu
     idx = _index(cells)
     groups = sorted({(c.scene, c.spp) for c in cells})
     denoisers = list(dict.fromkeys(c.denoiser for c in cells))
-    ratios = {d: [idx[(s, n, "zsobol", d)].relmse / idx[(s, n, "independent", d)].relmse for s, n in groups]
-              for d in denoisers}  # fmt: skip
+    # FLIP where it is installed: a perceptual error, not decided by a few bright pixels as relMSE can be
+    metric = "flip" if all(c.flip == c.flip for c in cells) else "relmse"
+    ratios = {d: [getattr(idx[(s, n, "zsobol", d)], metric) / getattr(idx[(s, n, "independent", d)], metric)
+                  for s, n in groups] for d in denoisers}  # fmt: skip
     mean_ratio = {d: sum(v) / len(v) for d, v in ratios.items()}
-    fig = "zsobol / independent relMSE: " + ", ".join(f"{d} {r:.2f}" for d, r in mean_ratio.items())
+    fig = f"zsobol / independent {metric}: " + ", ".join(f"{d} {r:.2f}" for d, r in mean_ratio.items())
     agrees = all(r <= 1.05 for r in mean_ratio.values())
-    numbers = {f"zsobol_over_independent_{d}": r for d, r in mean_ratio.items()}
+    numbers = {f"zsobol_over_independent_{metric}_{d}": r for d, r in mean_ratio.items()}
     return LessonResult("L19", f"{len(groups)} scene/spp groups x {len({c.sampler for c in cells})} samplers",
                         "(beyond the talk) blue noise error is high-frequency, which denoisers remove better", fig,
                         agrees, numbers, time.perf_counter() - t0, 0)  # fmt: skip

@@ -4,7 +4,7 @@ The tensor code of :mod:`denoise.guides` and :mod:`denoise.reprojection` is the 
 the reference; on CPU float32 tensors the same computations run here in one pass over the image
 (about 10x faster at 720p; ``benchmarks/RESULTS.md``). ``exp`` and ``log`` are polynomials
 (relative error about 2e-7), so results agree with the tensor path to about 1e-5 relative, not
-bit for bit; ``tests/denoise/test_native.py`` holds them to that.
+bit for bit; ``tests/denoise/test_native_kernels.py`` holds them to that.
 
 Loading mirrors the ray kernel's (:mod:`torchrt.geometry.native`): the library ``make setup``
 built next to this file (``setup.py``), else a one-time build with the system C++ compiler into

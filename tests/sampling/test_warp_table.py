@@ -1,4 +1,4 @@
-"""Every warp in one table: chi-square against its pdf, inverse round trip, batch invariance (STYLE.md 2.4)."""
+"""Every warp in one table: chi-square against its pdf, inverse round trip, batch invariance."""
 
 from __future__ import annotations
 

@@ -305,10 +305,9 @@ def _frames_key(scene: str, spp: int, resolution: tuple[int, int] | None, seed: 
     """The cache folder's key of a rendered sequence: the scene file's content and every option that changes it."""
     import hashlib
 
-    from torchrt.keys import digest
-
     content = hashlib.sha256(Path(scene).read_bytes()).hexdigest()
-    return digest("evaluate frames", content, spp, list(resolution) if resolution else None, seed, options, length=12)
+    key = [content, spp, list(resolution) if resolution else None, seed, options]
+    return hashlib.sha256(json.dumps(key, sort_keys=True, default=repr).encode()).hexdigest()[:12]
 
 
 def render_frames_and_references(
@@ -321,7 +320,7 @@ def render_frames_and_references(
     ``(frames, references, halves)``.
     """
     import torchrt
-    from torchrt.execution.sequence import REFERENCE_SEED_OFFSET
+    from torchrt.execution import REFERENCE_SEED_OFFSET
 
     overrides = {"resolution": list(resolution)} if resolution else {}
     key = _frames_key(scene, spp, resolution, seed, render_kwargs)
@@ -613,7 +612,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 )  # fmt: skip
                 names = [n.strip() for n in args.track.split(",")] if args.track else None
                 masks, tracked = track_masks_for(args.scene, frames, names)
-                if noise is None and len(halves) >= 2:
+                if noise is None and len(halves) - args.warmup >= 2:
                     noise = reference_temporal_noise([h[0] for h in halves][args.warmup:],
                                                      [h[1] for h in halves][args.warmup:], args.crop)  # fmt: skip
             else:

@@ -111,7 +111,7 @@ def sampler_denoiser_matrix(
         max_depth: path depth.
     """
     import torchrt
-    from torchrt.execution.sequence import REFERENCE_SEED_OFFSET
+    from torchrt.execution import REFERENCE_SEED_OFFSET
 
     cache = Path(cache_dir) if cache_dir is not None else Path.home() / ".cache" / "torchrt" / "matrix"
     methods = _available(denoisers)

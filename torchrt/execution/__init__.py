@@ -28,9 +28,11 @@ Example:
 from torchrt.execution.backends import BACKENDS, Backend, LocalBackend, RayBackend, UnitError, get_backend
 from torchrt.execution.cache import ResultCache
 from torchrt.execution.renders import frame_path, render_frames, render_passes
+from torchrt.execution.sequence import REFERENCE_SEED_OFFSET
 from torchrt.execution.units import RenderUnit, render_block, render_frame, split_samples
 
 __all__ = [
-    "BACKENDS", "Backend", "LocalBackend", "RayBackend", "RenderUnit", "ResultCache", "UnitError", "frame_path",
+    "BACKENDS", "REFERENCE_SEED_OFFSET", "Backend", "LocalBackend", "RayBackend", "RenderUnit", "ResultCache",
+    "UnitError", "frame_path",
     "get_backend", "render_block", "render_frame", "render_frames", "render_passes", "split_samples",
 ]  # fmt: skip

@@ -331,10 +331,8 @@ def _mesh_file(
     normals = None
     if not d.get("face_normals", False):
         # The file's vertex normals, or (where it has none) smooth ones made as Mitsuba 3 makes them.
-        if "vertex_normals" in mesh._cache:
-            normals = torch.as_tensor(mesh.vertex_normals.copy(), dtype=torch.float64)
-        else:
-            normals = angle_weighted_normals(v, faces)
+        given = _file_normals(file, mesh)
+        normals = given if given is not None else angle_weighted_normals(v, faces)
     uv = None
     given = getattr(mesh.visual, "uv", None)
     if given is not None and len(given) == len(v):
@@ -347,6 +345,27 @@ def _mesh_file(
         if flip:
             uv = torch.stack([uv[:, 0], 1 - uv[:, 1]], 1)
     return v, faces, normals, uv
+
+
+def _file_normals(file: Path, mesh: Any) -> torch.Tensor | None:
+    """The vertex normals a mesh file holds (None if it holds none), in the order of ``mesh.vertices``.
+
+    trimesh (5.x) keeps a file's normals only in its cache, and loading without processing leaves that cache
+    empty, so an OBJ's ``vn`` are read through trimesh's OBJ parser (its vertex order is the mesh's).
+    """
+    import trimesh
+
+    if "vertex_normals" in mesh._cache:
+        return torch.as_tensor(mesh.vertex_normals.copy(), dtype=torch.float64)
+    if file.suffix.lower() != ".obj":
+        return None
+    with open(file) as fh:
+        parsed = trimesh.exchange.obj.load_obj(fh)
+    for geometry in parsed.get("geometry", {}).values():
+        vn = geometry.get("vertex_normals")
+        if vn is not None and len(vn) == len(mesh.vertices) and len(parsed["geometry"]) == 1:
+            return torch.as_tensor(vn, dtype=torch.float64)
+    return None
 
 
 def _material(x: Any, materials: dict[str, MaterialSpec], src: str, path: str, base: Path) -> MaterialSpec:

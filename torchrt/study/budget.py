@@ -7,8 +7,11 @@ from pathlib import Path
 
 import torch
 
+from torchrt.rendering import render
+from torchrt.scene.builtin import load_builtin
 from torchrt.study.core import (
     LessonResult,
+    efficiency_ratio,
     light_setup,
     reference,
     render_full,
@@ -52,12 +55,23 @@ def lesson_l10(quick: bool = False, cache_dir: Path | None = None) -> LessonResu
     ref = reference(scene, res, ref_spp, cache_dir, **kw)
     spp = 16
 
-    def error(s: int, adaptive: AdaptiveOptions | None) -> float:
-        return tonemapped_relmse(render_full(scene, res, spp, 1000 + s, adaptive=adaptive, **kw)["color"], ref)
+    # one scene, built and rendered once before timing: the same images as fresh loads, timed alone
+    built = load_builtin(scene, resolution=res)
+    built.build()
+    render(built, spp=1, seed=0, **kw)
+    seconds: dict[str, float] = {}
 
-    uni = sum(error(s, None) for s in range(seeds)) / seeds
-    ada = sum(error(s, AdaptiveOptions(mode="budget", min_spp=4, passes=3)) for s in range(seeds)) / seeds
-    pool = sum(error(s, AdaptiveOptions(mode="budget", min_spp=4, passes=3, pooled=True)) for s in range(seeds)) / seeds
+    def error(s: int, adaptive: AdaptiveOptions | None, label: str) -> float:
+        t = time.perf_counter()
+        out = render(built, spp=spp, seed=1000 + s, adaptive=adaptive, **kw)["color"]
+        seconds[label] = seconds.get(label, 0.0) + (time.perf_counter() - t) / seeds
+        return tonemapped_relmse(out, ref)
+
+    uni = sum(error(s, None, "uniform") for s in range(seeds)) / seeds
+    ada = sum(error(s, AdaptiveOptions(mode="budget", min_spp=4, passes=3), "adaptive") for s in range(seeds)) / seeds
+    pool = sum(error(s, AdaptiveOptions(mode="budget", min_spp=4, passes=3, pooled=True), "pooled")
+               for s in range(seeds)) / seeds  # fmt: skip
+    eff = efficiency_ratio(uni, seconds["uniform"], ada, seconds["adaptive"])
     # At 4 samples a pixel that has not found the glossy highlight looks converged: start at 8 and
     # decide on the pooled variance (lesson L11), or quality mode stops too early where it matters.
     quality = AdaptiveOptions(mode="quality", target=1e-3, min_spp=8, max_spp=256, step=4, pooled=True)
@@ -65,13 +79,15 @@ def lesson_l10(quick: bool = False, cache_dir: Path | None = None) -> LessonResu
     q_err, q_spp = tonemapped_relmse(q["color"], ref), float(q["spp"].mean())
     equal_uniform = spp * uni / max(q_err, 1e-30)  # uniform spp with the same relMSE (error ~ 1/spp)
     ratio, ratio_pool = uni / ada, uni / pool
-    fig = (f"tone-mapped relMSE at 16 spp: uniform {uni:.5f}, budget-adaptive {ada:.5f} ({ratio:.2f}x; on pooled "
+    fig = (f"tone-mapped relMSE at 16 spp: uniform {uni:.5f}, budget-adaptive {ada:.5f} ({ratio:.2f}x, equal time "
+           f"{eff:.2f}x; on pooled "
            f"variance {ratio_pool:.2f}x); quality-driven: {q_spp:.1f} spp on average for {q_err:.5f}, uniform needs "
            f"about {equal_uniform:.0f} spp ({1 - q_spp / equal_uniform:.0%} saved)")  # fmt: skip
     return LessonResult("L10", f"{scene}, path, max depth 4", "more samples where error is high", fig,
                         ratio > 1.0 and q_spp < equal_uniform,
                         {"error_ratio": ratio, "error_ratio_pooled": ratio_pool, "quality_spp": q_spp,
-                         "uniform_spp_equal": equal_uniform},
+                         "uniform_spp_equal": equal_uniform, "efficiency_ratio": eff,
+                         "seconds_uniform": seconds["uniform"], "seconds_adaptive": seconds["adaptive"]},
                         time.perf_counter() - t0, res[0] * res[1] * 5 * (3 * seeds * spp + int(q_spp)))  # fmt: skip
 
 

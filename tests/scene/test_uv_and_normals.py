@@ -118,3 +118,18 @@ def test_mesh_files_without_normals_are_smooth_unless_face_normals():
     ns_smooth = smooth.interaction(o, d, smooth.trace(o, d)).ns[0]
     ns_faceted = faceted.interaction(o, d, faceted.trace(o, d)).ns[0]
     assert float(ns_smooth[2]) > 0.999 > float(ns_faceted[2])
+
+
+def test_an_obj_files_own_normals_are_used():
+    """The bunny's ``vn`` lines are its shading normals (trimesh alone would leave them out)."""
+    import trimesh
+
+    from torchrt.scene.loader import _file_normals
+
+    bunny = ROOT / "scenes" / "meshes" / "bunny.obj"
+    mesh = trimesh.load(bunny, force="mesh", process=False)
+    first = next(line for line in bunny.read_text().splitlines() if line.startswith("vn "))
+    normals = _file_normals(bunny, mesh)
+    assert normals is not None and normals.shape == (len(mesh.vertices), 3)
+    torch.testing.assert_close(normals[0], torch.tensor([float(v) for v in first.split()[1:]], dtype=torch.float64))
+    assert _file_normals(WEDGE, trimesh.load(WEDGE, force="mesh", process=False)) is None  # it has none

@@ -626,6 +626,62 @@ fig.tight_layout()""",
 ]
 
 
+NB6 = [
+    (
+        "md",
+        intro(
+            "# Does blue noise survive the denoiser? The sampler x denoiser matrix (beyond the talk)\n\n"
+            "Lesson L8 says that blue-noise error (ZSobol spreads the error of neighbouring pixels apart) sits "
+            "at high frequencies, \"which denoisers remove better\". Here every sampler renders the same short "
+            "animated sequence, every denoiser cleans it, and the error after denoising is compared with the "
+            "independent sampler's at the same number of samples. The numbers of the full-size matrix are in "
+            "benchmarks/RESULTS.md; this notebook runs a small one.",
+            "06_sampler_denoiser_matrix",
+        ),
+    ),
+    ("code", HEAD),
+    (
+        "code",
+        """from denoise.matrix import matrix_figure, matrix_table, sampler_denoiser_matrix
+
+small = dict(scenes=("animated_room.json",), spps=(1, 4), frames=6, warmup=2, resolution=(48, 36),
+             reference_spp=64, denoisers=("noisy", "atrous", "bilateral", "svgf"))
+full = dict(frames=8, warmup=4, resolution=(96, 72), reference_spp=256)
+cells = sampler_denoiser_matrix(cache_dir=CACHE / "nb06", **(small if QUICK else full))
+print(len(cells), "cells")""",
+    ),
+    (
+        "md",
+        """## The matrix as a table
+
+Each cell is the error after denoising and, in brackets, its ratio to the independent sampler's at the same
+spp: below 1 the sampler helps that denoiser. The second column is where the noisy input's error sits: the
+fraction of its power above half the Nyquist frequency (white noise gives about 0.8 at these sizes).""",
+    ),
+    (
+        "code",
+        """from IPython.display import Markdown
+
+Markdown("\\n".join(matrix_table(cells, "flip" if all(c.flip == c.flip for c in cells) else "relmse")))""",
+    ),
+    (
+        "md",
+        """## The heat map
+
+Blue below 1 (the sampler helps), red above. Read a column: does the better sample pattern still pay after this
+denoiser? In the full-size matrix, at 1 spp ZSobol lowers FLIP after every denoiser by 2-15% and least after
+SVGF, whose temporal accumulation averages over frames rather than over neighbouring pixels; at 4 spp every
+low-discrepancy sampler helps every denoiser.""",
+    ),
+    (
+        "code",
+        """from IPython.display import Image
+
+Image(filename=str(matrix_figure(cells, CACHE / "nb06" / "matrix.png", "relmse")))""",
+    ),
+]
+
+
 def write(path: Path, cells: list[tuple[str, str]]) -> None:
     nb = nbf.v4.new_notebook()
     nb.cells = [nbf.v4.new_markdown_cell(src) if kind == "md" else nbf.v4.new_code_cell(src) for kind, src in cells]
@@ -641,4 +697,5 @@ if __name__ == "__main__":
     write(out / "03_light_sampling.ipynb", NB3)
     write(out / "04_variance_and_fireflies.ipynb", NB4)
     write(out / "05_denoising.ipynb", NB5)
+    write(out / "06_sampler_denoiser_matrix.ipynb", NB6)
     print(sorted(p.name for p in out.glob("*.ipynb")))

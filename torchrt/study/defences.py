@@ -7,8 +7,11 @@ from pathlib import Path
 
 import torch
 
+from torchrt.rendering import render
+from torchrt.scene.builtin import load_builtin
 from torchrt.study.core import (
     LessonResult,
+    efficiency_ratio,
     light_setup,
     mse,
     reference,
@@ -87,14 +90,26 @@ def lesson_l16(quick: bool = False, cache_dir: Path | None = None) -> LessonResu
     scene, res, ref, seeds = firefly_setup(quick, cache_dir)
     kw = {"integrator": "path", "max_depth": 6, **FIREFLY_OPTIONS}
     var, var_r, energy = 0.0, 0.0, 0.0
+    seconds = {"plain": 0.0, "regularized": 0.0}
+    built = load_builtin(scene, resolution=res)
+    built.build()
+    render(built, spp=1, seed=0, **kw)  # warm-up: the renders below are timed alone
     for s in range(seeds):
-        plain = render_full(scene, res, 16, 1600 + s, **kw)["color"]
-        reg = render_full(scene, res, 16, 1600 + s, regularize=0.5, **kw)["color"]
+        t = time.perf_counter()
+        plain = render(built, spp=16, seed=1600 + s, **kw)["color"]
+        seconds["plain"] += time.perf_counter() - t
+        t = time.perf_counter()
+        reg = render(built, spp=16, seed=1600 + s, regularize=0.5, **kw)["color"]
+        seconds["regularized"] += time.perf_counter() - t
         var += mse(plain, ref) / seeds
         var_r += mse(reg, ref) / seeds
         energy += float(reg.mean() / ref.mean()) / seeds
     ratio = var / var_r
-    fig = f"variance {var:.4f} -> {var_r:.4f} ({ratio:.1f}x); mean {energy:.2f}x the reference (bias)"
+    eff = efficiency_ratio(var, seconds["plain"], var_r, seconds["regularized"])
+    fig = (f"variance {var:.4f} -> {var_r:.4f} ({ratio:.1f}x; equal time {eff:.1f}x); mean {energy:.2f}x the "
+           "reference (bias)")  # fmt: skip
     return LessonResult("L16", f"{scene}, 16 spp, roughness 0.5 x spp^-1/4", "9.8x less variance, no darkening",
-                        fig, ratio > 1.2, {"variance_ratio": ratio, "mean_ratio": energy},
+                        fig, ratio > 1.2, {"variance_ratio": ratio, "mean_ratio": energy, "efficiency_ratio": eff,
+                                           "seconds_plain": seconds["plain"] / seeds,
+                                           "seconds_regularized": seconds["regularized"] / seeds},
                         time.perf_counter() - t0, res[0] * res[1] * 12 * 32 * seeds)  # fmt: skip

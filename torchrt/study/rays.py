@@ -36,20 +36,27 @@ def lesson_l1(quick: bool = False, cache_dir: Path | None = None) -> LessonResul
 
     err_u, var_u = stats("uniform", 4)
     err_c, var_c = stats("cosine", 4)
+    # the same images again, timed alone in a warm process, for the equal-time ratio
+    timed = {m: timed_variance_over_seeds("ao_bunny", res, 4, seeds, ref, "ao", ao_sampling=m)
+             for m in ("uniform", "cosine")}  # fmt: skip
+    eff = efficiency_ratio(*timed["uniform"], *timed["cosine"])
     equal = None
     for n in range(4, 17):
         if stats("uniform", n)[1] <= var_c:
             equal = n
             break
     ratio = var_u / var_c
-    fig = f"error {err_u:.3f} -> {err_c:.3f}; variance {var_u:.4f} -> {var_c:.4f} ({ratio:.2f}x); " + (
+    fig = f"error {err_u:.3f} -> {err_c:.3f}; variance {var_u:.4f} -> {var_c:.4f} ({ratio:.2f}x, equal time " + (
+        f"{eff:.2f}x); "
+    ) + (
         f"{equal} uniform spp ~ 4 cosine spp" if equal else "more than 16 uniform spp ~ 4 cosine spp"
     )
     rays = res[0] * res[1] * 2 * seeds * (8 + sum(range(4, (equal or 16) + 1)))
     seed = "error 0.302 -> 0.229; variance 0.0912 -> 0.0524 (1.74x); 7 uniform spp ~ 4 cosine"
     return LessonResult("L1", "ao_bunny", seed,
                         fig, ratio > 1.0 and err_c < err_u,
-                        {"variance_ratio": ratio, "error_uniform": err_u, "error_cosine": err_c,
+                        {"variance_ratio": ratio, "efficiency_ratio": eff, "error_uniform": err_u,
+                         "error_cosine": err_c,
                          "uniform_spp_equal_to_4_cosine": float(equal or 17)},
                         time.perf_counter() - t0, rays)  # fmt: skip
 

@@ -585,7 +585,8 @@ def build_parser() -> argparse.ArgumentParser:
     i.set_defaults(func=_info)
     st = sub.add_parser("study", help="run the lessons of the talk and print the reproduction table")
     st.add_argument("--quick", action="store_true",
-                    help="small images and references (about 3 minutes on 2 cores; the full study about 40 minutes)")
+                    help="small images and references (about 3 minutes on 2 cores; the full study about 40 minutes, "
+                         "plus about 6 for L19's matrix)")
     st.add_argument("--lesson", action="append", metavar="ID",
                     help=f"a lesson id, repeatable (default: all of {', '.join(lesson_ids())})")
     st.add_argument("--json", type=Path, help="also write the results as JSON")

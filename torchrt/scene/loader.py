@@ -318,8 +318,15 @@ def _mesh_file(
     file = file if file.is_absolute() else base / file
     if not file.is_file():
         raise _fail(src, f"{path}.filename", f"mesh file not found: {file}")
+    parsed = None
     try:
-        mesh = trimesh.load(file, force="mesh", process=False)
+        parsed = _parse_obj(file) if file.suffix.lower() == ".obj" else None
+        if parsed is not None and len(parsed.get("geometry", {})) == 1:
+            (geometry,) = parsed["geometry"].values()
+            mesh = trimesh.Trimesh(vertices=geometry["vertices"], faces=geometry["faces"],
+                                   visual=geometry.get("visual"), process=False)  # fmt: skip
+        else:
+            mesh = trimesh.load(file, force="mesh", process=False)
     except Exception as exc:
         raise _fail(src, f"{path}.filename", f"trimesh could not read {file} ({exc})") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
@@ -331,7 +338,7 @@ def _mesh_file(
     normals = None
     if not d.get("face_normals", False):
         # The file's vertex normals, or (where it has none) smooth ones made as Mitsuba 3 makes them.
-        given = _file_normals(file, mesh)
+        given = _file_normals(file, mesh, parsed)
         normals = given if given is not None else angle_weighted_normals(v, faces)
     uv = None
     given = getattr(mesh.visual, "uv", None)
@@ -347,20 +354,26 @@ def _mesh_file(
     return v, faces, normals, uv
 
 
-def _file_normals(file: Path, mesh: Any) -> torch.Tensor | None:
+def _parse_obj(file: Path) -> dict[str, Any]:
+    """The OBJ file as trimesh parses it: per object its vertices, faces, vertex normals and visual."""
+    import trimesh
+
+    with open(file) as fh:
+        return trimesh.exchange.obj.load_obj(fh)
+
+
+def _file_normals(file: Path, mesh: Any, parsed: dict[str, Any] | None = None) -> torch.Tensor | None:
     """The vertex normals a mesh file holds (None if it holds none), in the order of ``mesh.vertices``.
 
     trimesh (5.x) keeps a file's normals only in its cache, and loading without processing leaves that cache
-    empty, so an OBJ's ``vn`` are read through trimesh's OBJ parser (its vertex order is the mesh's).
+    empty, so an OBJ's ``vn`` come from trimesh's OBJ parser (``parsed``, parsed here if not given; its vertex
+    order is the mesh's).
     """
-    import trimesh
-
     if "vertex_normals" in mesh._cache:
         return torch.as_tensor(mesh.vertex_normals.copy(), dtype=torch.float64)
     if file.suffix.lower() != ".obj":
         return None
-    with open(file) as fh:
-        parsed = trimesh.exchange.obj.load_obj(fh)
+    parsed = _parse_obj(file) if parsed is None else parsed
     for geometry in parsed.get("geometry", {}).values():
         vn = geometry.get("vertex_normals")
         if vn is not None and len(vn) == len(mesh.vertices) and len(parsed["geometry"]) == 1:

@@ -160,7 +160,9 @@ def _check_outcome(kind: str, argv: list[str], scene: Path | None) -> None:
         return
     assert code == 2, err
     if scene is not None and "usage:" not in err:
-        assert err.startswith(f"torchrt: error: {scene}"), err
+        # warnings about the file (a newer version, an ignored property) may come first; the error names the file
+        errors = [line for line in err.splitlines() if line.startswith("torchrt: error:")]
+        assert len(errors) == 1 and errors[0].startswith(f"torchrt: error: {scene}"), err
 
 
 def _render_argv(scene: Path, out: Path) -> list[str]:

@@ -54,6 +54,7 @@ from collections.abc import Callable
 import kornia
 import torch
 
+from denoise import native
 from denoise.guides import EXP_MIN, Guides, edge_aware_average, pad, unit_vectors
 from denoise.variance import prefilter_variance
 from torchrt.channels import luminance
@@ -93,8 +94,6 @@ def _luminance_terms(
     illumination: torch.Tensor, variance: torch.Tensor, sigma_l: float, lum_eps: float
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Luminance of the input and ``-1 / (sigma_l sqrt(g3x3(Var)) + eps_l)`` of the luminance weight."""
-    from denoise import native
-
     if illumination.shape[1] == 3 and native.usable(illumination, variance) and not torch.compiler.is_compiling():
         return native.luminance_terms_native(illumination, variance, sigma_l, lum_eps)
     if illumination.shape[1] == 3:

@@ -42,6 +42,8 @@ from dataclasses import dataclass, fields
 import torch
 import torch.nn.functional as F
 
+from denoise import native
+
 __all__ = [
     "BACKGROUND",
     "DIRECTIONS",
@@ -173,8 +175,6 @@ def make_guides(depth: torch.Tensor, normal: torch.Tensor, depth_eps: float = 1e
         >>> g.label.flatten().tolist(), g.depth.flatten().tolist(), g.normal[0, :, 0, 1].tolist()
         ([1.0, 2.0], [2.0, 0.0], [0.0, 0.0, 1.0])
     """
-    from denoise import native
-
     if native.usable(depth, normal) and depth.ndim == 4 and normal.shape[1] == 3:
         return Guides(*native.guides_native(depth, normal, depth_eps))
     dt = depth.dtype if depth.is_floating_point() else torch.float32
@@ -232,8 +232,6 @@ def edge_aware_average(
     Returns:
         ``(average, filtered_variance)``; the second is None without ``variance``.
     """
-    from denoise import native
-
     if not torch.compiler.is_compiling() and native.usable(values, guides.depth, variance, lum, neg_inv_l):
         return native.edge_aware_native(
             values, guides.depth, guides.gradient, guides.normal, guides.label, guides.depth_eps, taps, center,

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -61,7 +61,6 @@ class MatrixCell:
     temporal_rms: float
     high_frequency: float
     seed: int = 0
-    extra: dict[str, float] = field(default_factory=dict)
 
 
 def _high_frequency(frames: Sequence[dict[str, torch.Tensor]], refs: Sequence[torch.Tensor], start: int) -> float:

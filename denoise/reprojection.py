@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
+from denoise import native
 from denoise.guides import unit_vectors
 
 __all__ = ["Reprojection", "bilinear_taps", "pixel_centers", "reproject", "warp"]
@@ -181,8 +182,6 @@ def reproject(
     ):
         if x is not None and tuple(x.shape) != (b, ch, h, w):
             raise ValueError(f"{name} must have shape {[b, ch, h, w]} to match history; got {list(x.shape)}")
-    from denoise import native
-
     if native.usable(history, history_len, motion, depth, normal, prev_depth, prev_normal):
         out, ok, length = native.reproject_native(
             history, history_len, motion, depth, normal, prev_depth, prev_normal, mesh_id, prev_mesh_id,

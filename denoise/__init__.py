@@ -15,7 +15,9 @@ per module:
   stays the reference and the path for other devices);
 - :mod:`denoise.svgf`: the SVGF pipeline as a pure function with explicit state (Schied et al. 2017);
 - :mod:`denoise.baselines`: the methods of the study behind one interface, by name (:data:`METHODS`);
-- :mod:`denoise.metrics`: relMSE, PSNR, SSIM, HDR-FLIP and a temporal stability error.
+- :mod:`denoise.metrics`: relMSE, PSNR, SSIM, HDR-FLIP and temporal stability errors;
+- :mod:`denoise.evaluate` and :mod:`denoise.report`: the evaluation script and its report files;
+- :mod:`denoise.matrix`: the sampler x denoiser matrix (lesson L19).
 """
 
 from denoise.baselines import (

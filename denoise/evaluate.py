@@ -21,8 +21,8 @@ and every table gives the mean and the spread (sample standard deviation) over t
 Optional dependencies (``pyoidn`` for the OIDN methods, ``flip-evaluator`` for FLIP) are checked
 before anything is rendered.
 
-The report (``--out DIR``): ``report.md`` (the parameters of every method, tables over the
-seeds, a per-frame table), ``metrics.png`` (every metric per frame), ``crops.png`` (every method
+The report (``--out DIR``, written by :mod:`denoise.report`): ``report.md`` (the parameters of every
+method, tables over the seeds, a per-frame table), ``metrics.png`` (every metric per frame), ``crops.png`` (every method
 side by side on the last frame: the image centre and the tracked object), ``flip.png`` (FLIP error
 maps of the last frame), ``results.json`` (every number), and ``images/<method>/frame_*.exr`` and
 ``.png`` (the first seed's denoised sequence). Rendering uses only torchrt's public API
@@ -54,12 +54,12 @@ from typing import Any
 import torch
 
 from denoise.baselines import METHODS, make_method
-from denoise.metrics import flip, flip_map, psnr, reference_temporal_noise, relmse, ssim, temporal_error, temporal_rms
+from denoise.metrics import flip, psnr, reference_temporal_noise, relmse, ssim, temporal_error, temporal_rms
 from torchrt.channels import Frame, check_frame
 
 __all__ = [
-    "LAYER_ALIASES", "MethodResult", "evaluate", "load_exr_sequence", "main", "method_parameters", "summarize",
-    "write_report",
+    "FRAME_METRICS", "LAYER_ALIASES", "MethodResult", "evaluate", "flip_available", "load_exr_sequence", "main",
+    "method_parameters", "summarize",
 ]  # fmt: skip
 
 #: Metrics scored per frame; "flip" only where ``flip-evaluator`` is installed, "lag" with tracked pixels.
@@ -104,7 +104,8 @@ class MethodResult:
         return sum(values) / len(values) if values else math.nan
 
 
-def _flip_available() -> bool:
+def flip_available() -> bool:
+    """Whether ``flip-evaluator`` (HDR-FLIP) is installed."""
     try:
         import flip_evaluator  # noqa: F401
     except ImportError:
@@ -176,7 +177,7 @@ def evaluate(
         _, h, w = check_frame(f, ("color",))
         if tuple(r.shape[-2:]) != (h, w) or r.shape[-3] != 3:
             raise ValueError(f"reference {i} must be (1,3,{h},{w}), got {list(r.shape)}")
-    with_flip = _flip_available()
+    with_flip = flip_available()
     bar = None
     if progress:
         from tqdm import tqdm
@@ -342,11 +343,10 @@ def track_masks_for(
     s = torchrt.load_scene(scene)
     shape_names = s.shape_names
     if names is None:
-        import json as _json
         import tomllib
 
         text = Path(scene).read_text()
-        desc = _json.loads(text) if scene.endswith(".json") else tomllib.loads(text) if scene.endswith(".toml") else {}
+        desc = json.loads(text) if scene.endswith(".json") else tomllib.loads(text) if scene.endswith(".toml") else {}
         names = list((desc.get("animation") or {}).get("shapes", {}))
     missing = [n for n in names if n not in shape_names]
     if missing:
@@ -358,147 +358,6 @@ def track_masks_for(
         masks.append(torch.zeros_like(f["color"][:, :1], dtype=torch.bool) if mid is None or not len(ids)
                      else torch.isin(mid.float(), ids))  # fmt: skip
     return masks, list(names)
-
-
-def _table(results: Sequence[MethodResult], warmup: int) -> list[str]:
-    metrics = [m for m in FRAME_METRICS if results and m in results[0].per_frame]
-    rms = bool(results) and "rms_after_warmup" in results[0].temporal
-    head = ["method", *(f"{m} (after {warmup})" for m in metrics), f"temporal (after {warmup})",
-            *([f"temporal RMS, reference noise removed (after {warmup})"] if rms else []), "s/frame"]  # fmt: skip
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for r in results:
-        cells = [r.name, *(f"{r.mean(m, warmup):.4g}" for m in metrics),
-                 f"{r.temporal.get('after_warmup', math.nan):.4g}",
-                 *([f"{r.temporal.get('rms_after_warmup', math.nan):.4g}"] if rms else []),
-                 f"{sum(r.seconds) / max(len(r.seconds), 1):.3f}"]  # fmt: skip
-        lines.append("| " + " | ".join(cells) + " |")
-    return lines
-
-
-def _summary_table(summary: dict[str, dict[str, tuple[float, float]]], seeds: int) -> list[str]:
-    metrics = [m for m in (*FRAME_METRICS, "temporal", "temporal_rms", "seconds")
-               if any(m in stats for stats in summary.values())]  # fmt: skip
-    lines = [f"Mean +- standard deviation over {seeds} seed(s), after the warm-up:", "",
-             "| method | " + " | ".join(metrics) + " |", "|" + "---|" * (len(metrics) + 1)]  # fmt: skip
-    for name, stats in summary.items():
-        cells = [f"{stats[m][0]:.4g} +- {stats[m][1]:.2g}" if m in stats else "" for m in metrics]
-        lines.append(f"| {name} | " + " | ".join(cells) + " |")
-    return lines
-
-
-def _display(x: torch.Tensor) -> torch.Tensor:
-    """(H,W,3) display image: clip to [0, 1], sRGB gamma (approximate)."""
-    return x[0].permute(1, 2, 0).clamp(0, 1) ** (1 / 2.2)
-
-
-def _crop_box(h: int, w: int, mask: torch.Tensor | None, size: tuple[int, int]) -> tuple[int, int]:
-    """Top-left corner of a ``size`` crop: around the mask's centre of mass, else the image centre."""
-    ch, cw = size
-    if mask is not None and bool(mask.any()):
-        ys, xs = torch.nonzero(mask[0, 0], as_tuple=True)
-        cy, cx = int(ys.float().mean()), int(xs.float().mean())
-    else:
-        cy, cx = h // 2, w // 2
-    return min(max(cy - ch // 2, 0), h - ch), min(max(cx - cw // 2, 0), w - cw)
-
-
-def write_report(
-    out_dir: str | Path, results: Sequence[MethodResult], frames: Sequence[Frame], references: Sequence[torch.Tensor],
-    warmup: int, setup: dict[str, Any], per_seed: Sequence[Sequence[MethodResult]] | None = None,
-    track_masks: Sequence[torch.Tensor] | None = None, reference_noise: float | None = None,
-) -> Path:  # fmt: skip
-    """Write the report files (see the module docstring) into ``out_dir``; returns ``report.md``.
-
-    ``results`` is the first seed's (its per-frame values, crops and images); ``per_seed`` every seed's.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    seeds = list(per_seed) if per_seed is not None else [results]
-    summary = summarize(seeds, warmup)
-    data = {
-        "setup": setup,
-        "reference_temporal_noise": reference_noise,
-        "summary": {n: {m: {"mean": v[0], "std": v[1]} for m, v in st.items()} for n, st in summary.items()},
-        "methods": {r.name: {"params": r.params, "per_frame": r.per_frame, "seconds": r.seconds,
-                             "temporal": r.temporal, "mean": {m: r.mean(m) for m in r.per_frame},
-                             "mean_after_warmup": {m: r.mean(m, warmup) for m in r.per_frame}} for r in results},
-        "per_seed": [{r.name: {"per_frame": r.per_frame, "temporal": r.temporal} for r in rs} for rs in seeds],
-    }  # fmt: skip
-    (out / "results.json").write_text(json.dumps(data, indent=1, default=float))
-    metrics = [m for m in FRAME_METRICS if results and m in results[0].per_frame]
-    fig, ax = plt.subplots(1, len(metrics), figsize=(4.2 * len(metrics), 3.6), squeeze=False)
-    for a, m in zip(ax[0], metrics, strict=True):
-        for r in results:
-            (a.semilogy if m in ("relmse", "lag") else a.plot)(r.per_frame[m], label=r.name)
-        a.set_title({"relmse": "relMSE (eps 0.01)", "psnr": "PSNR (sRGB)", "ssim": "SSIM (sRGB)", "flip": "HDR-FLIP",
-                     "lag": "relMSE on the tracked objects"}[m], fontsize=9)  # fmt: skip
-        a.axvline(warmup, color="grey", lw=0.5)
-        a.set_xlabel("frame")
-    ax[0][0].legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(out / "metrics.png", dpi=100)
-    plt.close(fig)
-    panels = [("noisy input", frames[-1]["color"])] + [(r.name, r.last) for r in results if r.last is not None]
-    panels.append(("reference", references[-1]))
-    h, w = references[-1].shape[-2:]
-    size = (min(h, 64), min(w, 80))
-    rows = [("centre", None)] + ([("tracked", track_masks[-1])] if track_masks is not None else [])
-    figsize = (2.2 * len(panels), 2.2 * len(rows) * size[0] / size[1] + 0.5)
-    fig, ax = plt.subplots(len(rows), len(panels), figsize=figsize, squeeze=False)
-    for i, (label, mask) in enumerate(rows):
-        y0, x0 = _crop_box(h, w, mask, size)
-        for a, (name, img) in zip(ax[i], panels, strict=True):
-            a.imshow(_display(img[..., y0 : y0 + size[0], x0 : x0 + size[1]].float()).numpy())
-            a.set_title(name if i == 0 else "", fontsize=8)
-            a.set_xticks([])
-            a.set_yticks([])
-        ax[i][0].set_ylabel(label, fontsize=8)
-    fig.tight_layout()
-    fig.savefig(out / "crops.png", dpi=100)
-    plt.close(fig)
-    with_flip_maps = _flip_available()
-    if with_flip_maps:
-        shown = [r for r in results if r.last is not None]
-        fig, ax = plt.subplots(1, len(shown), figsize=(2.6 * len(shown), 2.4), squeeze=False)
-        for a, r in zip(ax[0], shown, strict=True):
-            a.imshow(flip_map(r.last, references[-1]).numpy(), cmap="magma", vmin=0, vmax=1)  # type: ignore[arg-type]
-            a.set_title(f"{r.name}: {flip(r.last, references[-1]):.3f}", fontsize=8)  # type: ignore[arg-type]
-            a.set_xticks([])
-            a.set_yticks([])
-        fig.tight_layout()
-        fig.savefig(out / "flip.png", dpi=100)
-        plt.close(fig)
-    from torchrt.io import write_exr, write_png
-
-    for r in results:
-        for i, img in enumerate(r.outputs or []):
-            write_exr(out / "images" / r.name / f"frame_{i:04d}.exr", {"color": img.float()})
-            write_png(out / "images" / r.name / f"frame_{i:04d}.png", img.float())
-    lines = ["# Denoiser evaluation", ""]
-    lines += [f"- {k}: {v}" for k, v in setup.items()]
-    if reference_noise is not None:
-        lines += [f"- the references' own temporal noise (RMS of display luminance change): {reference_noise:.4g}; "
-                  "the 'temporal RMS' column has it removed (two independent half references)"]  # fmt: skip
-    lines += ["", "## Over the seeds", "", *_summary_table(summary, len(seeds))]
-    lines += ["", f"## First seed (frames {warmup}+, after {warmup} frames of history)", "", *_table(results, warmup)]
-    lines += ["", "![metrics](metrics.png)", "", "![crops of the last frame](crops.png)", ""]
-    if with_flip_maps:
-        lines += ["![FLIP error maps of the last frame](flip.png)", ""]
-    lines += ["## Parameters", ""]
-    for r in results:
-        lines.append(f"- {r.name}: " + (", ".join(f"{k}={v}" for k, v in r.params.items()) or "none"))
-    lines += ["", "## relMSE per frame (first seed)", ""]
-    lines += ["| frame | " + " | ".join(r.name for r in results) + " |", "|" + "---|" * (len(results) + 1)]
-    for i in range(len(frames)):
-        lines.append(f"| {i} | " + " | ".join(f"{r.per_frame['relmse'][i]:.4g}" for r in results) + " |")
-    report = out / "report.md"
-    report.write_text("\n".join(lines) + "\n")
-    return report
 
 
 def _parse(argv: Sequence[str] | None) -> argparse.Namespace:
@@ -557,7 +416,7 @@ def check_dependencies(methods: Sequence[str]) -> None:
             needing = ", ".join(m for m in methods if m in OIDN_METHODS)
             raise ImportError(f"--methods {needing} need Intel Open Image Denoise: pip install 'torchrt[oidn]' "
                               "(or leave those methods out)") from None  # fmt: skip
-    if not _flip_available():
+    if not flip_available():
         warnings.warn("flip-evaluator is not installed: no HDR-FLIP column (pip install 'torchrt[oidn]')", stacklevel=2)
 
 
@@ -637,8 +496,10 @@ def main(argv: Sequence[str] | None = None) -> int:
              "render_and_denoise_seconds": round(t_total, 2), "torch": torch.__version__,
              "threads": torch.get_num_threads()}  # fmt: skip
     final_masks = masks if args.scene else None
+    from denoise.report import summary_table, write_report
+
     report = write_report(args.out, per_seed[0], frames, refs, args.warmup, setup, per_seed, final_masks, noise)
-    print("\n".join(_summary_table(summarize(per_seed, args.warmup), len(seeds))))
+    print("\n".join(summary_table(summarize(per_seed, args.warmup), len(seeds))))
     print(f"report: {report}")
     return 0
 

@@ -5,7 +5,8 @@ import json
 import pytest
 import torch
 
-from denoise.evaluate import evaluate, load_exr_sequence, main, write_report
+from denoise.evaluate import evaluate, load_exr_sequence, main
+from denoise.report import write_report
 
 
 def test_every_method_is_scored_per_frame_and_svgf_beats_the_input(sequence):

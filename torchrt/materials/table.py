@@ -303,16 +303,14 @@ class MaterialTable:
     ) -> None:
         unique: list[MaterialSpec] = []
         ids: list[int] = []
+        index_of: dict[int, int] = {}  # id() of a spec object -> its slot (one material per object)
         emits = list(emitters) if emitters is not None else [None] * len(specs)
         for given, emitter in zip(specs, emits, strict=True):
             spec = given if given is not None else (DEFAULT_SPEC if emitter is None else EMITTER_DEFAULT_SPEC)
-            for j, other in enumerate(unique):
-                if other is spec:
-                    ids.append(j)
-                    break
-            else:
+            if id(spec) not in index_of:
+                index_of[id(spec)] = len(unique)
                 unique.append(spec)
-                ids.append(len(unique) - 1)
+            ids.append(index_of[id(spec)])
         if not unique:
             unique.append(DEFAULT_SPEC)
         self._setup(unique, torch.tensor(ids, dtype=torch.int64, device=device))

@@ -41,9 +41,16 @@ def flags(csrc: Path) -> dict[str, object]:
 def source_hash(csrc: Path) -> str:
     """The build identity checked at load time (``source_hash`` in torchrt.geometry.native and denoise.native)."""
     f = flags(csrc)
-    h = hashlib.sha256((csrc / str(f["SOURCE"])).read_bytes())
+    h = hashlib.sha256()
+    for name in source_files(f):
+        h.update((csrc / name).read_bytes())
     h.update(repr([f["COMPILE_ARGS"], f["NATIVE_ARCH_ARGS"], f["LINK_ARGS"]]).encode())
     return h.hexdigest()[:16]
+
+
+def source_files(f: dict[str, object]) -> list[str]:
+    """The sources and headers of a kernel, in the order its hash reads them (``SOURCE`` first)."""
+    return [str(f["SOURCE"]), *f.get("EXTRA_SOURCES", []), *f.get("HEADERS", [])]  # type: ignore[misc]
 
 
 class BuildNative(build_ext):
@@ -81,7 +88,8 @@ def extension(name: str) -> Extension:
     f = flags(csrc)
     return Extension(
         name,
-        sources=[str(csrc / str(f["SOURCE"]))],
+        sources=[str(csrc / str(f["SOURCE"])), *(str(csrc / x) for x in f.get("EXTRA_SOURCES", []))],  # type: ignore[attr-defined]
+        depends=[str(csrc / x) for x in f.get("HEADERS", [])],  # type: ignore[attr-defined]
         language="c++",
         extra_compile_args=list(f["COMPILE_ARGS"]),  # type: ignore[call-overload]
         extra_link_args=list(f["LINK_ARGS"]),  # type: ignore[call-overload]

@@ -275,6 +275,30 @@ def test_splitting_is_unbiased_and_its_exact_variance_is_right(n_inf):
         assert light[:, 0].tolist() == one.tolist() and torch.allclose(pmf[:, 0], pone)
 
 
+@pytest.mark.parametrize("n_inf", [0, 2])
+def test_split_pmf_is_the_pmf_that_sample_split_draws_with(n_inf):
+    lights = _mixed_lights(60, seed=16, zero_power=2)
+    if n_inf:
+        lights = LightBounds.cat(lights, LightBounds.infinite_lights(torch.ones(n_inf, dtype=F64)))
+    bvh = LightBVH.build(lights)
+    p, n = _shading_points(64, seed=17)
+    n[::3] = 0.0  # some points without a normal
+    light, pmf, mask = bvh.sample_split(p, n, _u(64, 18), threshold=0.3, max_lights=5)
+    assert int(mask.sum(1).max()) > 2  # it did split
+    lane, col = mask.nonzero(as_tuple=True)
+    again = bvh.split_pmf(p[lane], n[lane], light[lane, col], threshold=0.3, max_lights=5)
+    torch.testing.assert_close(again, pmf[lane, col], rtol=1e-12, atol=0.0)
+    # Over every light, the pmfs sum to the number of occupied slots (each slot's pmf sums to 1).
+    k = bvh.num_lights
+    every = bvh.split_pmf(p.repeat_interleave(k, 0), n.repeat_interleave(k, 0), torch.arange(k).repeat(64), 0.3, 5)
+    cut = bvh.split_cut(p, n, 0.3, 5 - (1 if n_inf else 0))
+    torch.testing.assert_close(every.reshape(64, k).sum(1), (cut >= 0).sum(1).to(F64) + (1 if n_inf else 0))
+    # Zero-power lights and -1 have pmf 0; one slot is LightBVH.pmf.
+    none = bvh.split_pmf(p[:2], n[:2], torch.tensor([-1, 0]), 0.3, 5)
+    assert none.tolist() == [0.0, 0.0]
+    torch.testing.assert_close(bvh.split_pmf(p, n, light[:, 0], 0.3, 1), bvh.pmf(p, n, light[:, 0]))
+
+
 def test_splitting_lowers_the_variance_on_many_lights():
     lights = _many_lights_bounds(400)
     p, n = _floor_points(32, seed=12)

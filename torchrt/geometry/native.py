@@ -52,7 +52,7 @@ __all__ = [
 
 _HERE = Path(__file__).resolve().parent
 _CSRC = _HERE / "csrc"
-_ABI_VERSION = 4
+_ABI_VERSION = 5
 #: Node width of :class:`NativeAccel` (benchmarks/RESULTS.md: BVH8 beat BVH4 on every case).
 DEFAULT_WIDTH = 8
 #: Trees larger than this (about the L2 cache) interleave 8 rays per thread (benchmarks/RESULTS.md).
@@ -73,9 +73,16 @@ def _flags() -> dict[str, object]:
 def source_hash() -> str:
     """SHA-256 (16 hex digits) of the kernel source and its flags: the identity of a build."""
     flags = _flags()
-    h = hashlib.sha256((_CSRC / str(flags["SOURCE"])).read_bytes())
+    h = hashlib.sha256()
+    for name in _source_files(flags):
+        h.update((_CSRC / name).read_bytes())
     h.update(repr([flags["COMPILE_ARGS"], flags["NATIVE_ARCH_ARGS"], flags["LINK_ARGS"]]).encode())
     return h.hexdigest()[:16]
+
+
+def _source_files(flags: dict[str, object]) -> list[str]:
+    """Sources and headers of the kernel, ``SOURCE`` first (setup.py's ``source_files``)."""
+    return [str(flags["SOURCE"]), *flags.get("EXTRA_SOURCES", []), *flags.get("HEADERS", [])]  # type: ignore[misc]
 
 
 class _State:
@@ -97,7 +104,23 @@ def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
     lib.trt_trace.argtypes = [_P, ctypes.c_int, _I32, _P, _P, _P, _P, ctypes.c_int, ctypes.c_int,
                               _P, _P, _P, _I64, _P, _I64, _I64, ctypes.c_int, ctypes.c_int, ctypes.c_int,
                               _P, _P, _P, _P, ctypes.c_int]  # fmt: skip
+    _declare_light_bvh(lib)
     return lib
+
+
+def _declare_light_bvh(lib: ctypes.CDLL) -> None:
+    """The light BVH queries of ``csrc/light_bvh.cpp`` (wrapped by :mod:`torchrt.lights.light_bvh.native`)."""
+    f64, c_int = ctypes.c_double, ctypes.c_int
+    lib.trt_lbvh_descend.restype = None
+    lib.trt_lbvh_descend.argtypes = [_P, _I64, _P, _P, _P, _P, _P, _P, c_int]
+    lib.trt_lbvh_pmf.restype = None
+    lib.trt_lbvh_pmf.argtypes = [_P, _I64, _P, _P, _P, _P, c_int]
+    lib.trt_lbvh_split_cut.restype = None
+    lib.trt_lbvh_split_cut.argtypes = [_P, _I64, _P, _P, f64, c_int, _P, c_int]
+    lib.trt_lbvh_sample_split.restype = None
+    lib.trt_lbvh_sample_split.argtypes = [_P, _I64, _P, _P, _P, _I64, _I64, f64, c_int, _P, _P, c_int]
+    lib.trt_lbvh_split_pmf.restype = None
+    lib.trt_lbvh_split_pmf.argtypes = [_P, _I64, _P, _P, _P, f64, c_int, _P, c_int]
 
 
 def _open(path: Path, want_hash: str) -> ctypes.CDLL | str:
@@ -134,14 +157,14 @@ def compile_library(out: Path, want_hash: str) -> str | None:
     if cxx is None:
         return "no C++ compiler found (set CXX, or install g++)"
     flags = _flags()
-    src = _CSRC / str(flags["SOURCE"])
+    src = [str(_CSRC / str(flags["SOURCE"])), *(str(_CSRC / x) for x in flags.get("EXTRA_SOURCES", []))]  # type: ignore[attr-defined]
     base = [cxx, *flags["COMPILE_ARGS"], "-fPIC", "-shared", f'-DTRT_SOURCE_HASH="{want_hash}"']  # type: ignore[misc]
     out.parent.mkdir(parents=True, exist_ok=True)
     errors = []
     for arch in (list(flags["NATIVE_ARCH_ARGS"]), []):  # type: ignore[call-overload]
         with tempfile.NamedTemporaryFile(dir=out.parent, suffix=".so", delete=False) as tmp:
             tmp_path = Path(tmp.name)
-        cmd = [*base, *arch, str(src), "-o", str(tmp_path), *flags["LINK_ARGS"]]  # type: ignore[misc]
+        cmd = [*base, *arch, *src, "-o", str(tmp_path), *flags["LINK_ARGS"]]  # type: ignore[misc]
         proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
         if proc.returncode == 0:
             tmp_path.replace(out)  # atomic: concurrent processes never see a half-written library

@@ -32,6 +32,8 @@
 
 #include <pthread.h>
 
+#include "parallel.h"
+
 #if defined(__AVX__)
 #include <immintrin.h>
 #endif
@@ -40,7 +42,7 @@
 
 namespace {
 
-constexpr int kVersion = 4;
+constexpr int kVersion = 5;
 constexpr double kEps32 = 1.0 / 16777216.0;  // 2^-24
 
 constexpr double gamma_d(int n) { return n * kEps32 / (1.0 - n * kEps32); }
@@ -1072,6 +1074,12 @@ void dispatch_width(const Scene& s, const Rays& rays, int64_t b, int64_t e, floa
 #ifndef TRT_SOURCE_HASH
 #define TRT_SOURCE_HASH "unknown"
 #endif
+
+namespace trt {
+void parallel_for(int64_t chunks, int threads, const std::function<void(int64_t)>& fn) {
+  ::parallel_for(chunks, threads, fn);
+}
+}  // namespace trt
 
 TRT_API int trt_version() { return kVersion; }
 

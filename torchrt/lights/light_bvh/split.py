@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING
 
 import torch
 
+from torchrt.lights.light_bvh import native
 from torchrt.lights.light_bvh.estimator import selection_variance
 from torchrt.lights.light_bvh.importance import _C, _ONE_MINUS_EPS, _R, F64, _as_points, _importance
 
@@ -34,7 +35,7 @@ if TYPE_CHECKING:
     from torchrt.lights.light_bvh.tree import LightBVH
 
 __all__ = ["DEFAULT_MAX_SPLIT_LIGHTS", "DEFAULT_SPLIT_THRESHOLD", "sample_split", "split_cut", "split_error",
-           "split_variance"]  # fmt: skip
+           "split_pmf", "split_variance"]  # fmt: skip
 
 _GOLDEN = 0.6180339887498949
 #: Defaults of :func:`sample_split`, chosen with ``benchmarks/bench_light_bvh.py``.
@@ -79,6 +80,8 @@ def split_cut(
     would never be chosen). The cut depends on ``(p, n)`` only, not on the uniforms.
     """
     p, n = _as_points(p, n)
+    if native.usable(p):
+        return native.split_cut(bvh, p, n, threshold, max_lights)
     num, m = p.shape[0], max_lights
     dev = p.device
     slots = torch.full((num, m), -1, dtype=torch.int64, device=dev)
@@ -172,13 +175,90 @@ def sample_split(
         idx = (u[:, 0] * n_inf).long().clamp(max=n_inf - 1)
         lights[:, 0], pmf[:, 0] = bvh.infinite_lights[idx], 1.0 / n_inf
         first = 1
-    if bvh.num_nodes:
+    if bvh.num_nodes and native.usable(p):
+        leaf, prob = native.sample_split_tree(bvh, p, n, u, first, threshold, max_lights - first)
+        lights[:, first:] = torch.where(leaf >= 0, bvh.light[leaf.clamp(min=0)], -1)
+        pmf[:, first:] = prob
+    elif bvh.num_nodes:
         slots = split_cut(bvh, p, n, threshold, max_lights - first)
         lane, col = (slots >= 0).nonzero(as_tuple=True)
         leaf, prob = bvh._descend(slots[lane, col], p[lane], n[lane], u[lane, col + first])
         lights[lane, col + first] = torch.where(leaf >= 0, bvh.light[leaf.clamp(min=0)], -1)
         pmf[lane, col + first] = prob
     return lights, pmf, lights >= 0
+
+
+def split_pmf(
+    bvh: LightBVH,
+    p: torch.Tensor,
+    n: torch.Tensor | None,
+    light: torch.Tensor,
+    threshold: float = DEFAULT_SPLIT_THRESHOLD,
+    max_lights: int = DEFAULT_MAX_SPLIT_LIGHTS,
+) -> torch.Tensor:
+    """Probability that :func:`sample_split` at ``(p, n)`` puts ``light`` in its slot (0 if it never can).
+
+    The cut's nodes partition the tree's lights that can be chosen, so each light belongs to at
+    most one slot: its pmf is the product of the child probabilities from that slot's node down
+    to its leaf. An infinite light's is ``1 / n_inf`` (its slot always holds one of them). This
+    is the light strategy's selection probability in the MIS weight of a BSDF-sampled ray that
+    hits ``light``: with splitting, the light strategy draws one sample per slot, and only the
+    slot that holds ``light`` can produce its direction. With ``max_lights == 1`` it is
+    :meth:`~torchrt.lights.light_bvh.tree.LightBVH.pmf`.
+
+    Args:
+        bvh: the tree.
+        p: (N,3) shading points.
+        n: (N,3) normals (zeros or ``None``: no normal).
+        light: (N,) int64 light indices (-1: none).
+        threshold: as for :func:`sample_split`.
+        max_lights: as for :func:`sample_split`.
+
+    Returns:
+        (N,) float64 probabilities (unitless).
+    """
+    p, n = _as_points(p, n)
+    n_inf = int(bvh.infinite_lights.numel())
+    if max_lights == 1 or (n_inf and bvh.num_nodes == 0):
+        return bvh.pmf(p, n, light)
+    light = light.to(p.device).reshape(-1)
+    valid = (light >= 0) & (light < bvh.num_lights)
+    li = torch.where(valid, light, 0)
+    out = torch.zeros(light.shape, dtype=F64, device=p.device)
+    if n_inf:
+        is_inf = torch.zeros(bvh.num_lights, dtype=torch.bool, device=p.device)
+        is_inf[bvh.infinite_lights] = True
+        out = torch.where(valid & is_inf[li], 1.0 / n_inf, out)
+    if bvh.num_nodes == 0:
+        return out
+    node = bvh.leaf_of_light[li]
+    act = (valid & (node >= 0)).nonzero().flatten()
+    if act.numel() == 0:
+        return out
+    if native.usable(p):
+        out[act] = native.split_pmf_tree(bvh, node[act], p[act], n[act], threshold, max_lights - (1 if n_inf else 0))
+        return out
+    cut = split_cut(bvh, p[act], n[act], threshold, max_lights - (1 if n_inf else 0))
+    node, prob = node[act], torch.ones(act.shape, dtype=F64, device=p.device)
+    pa, na = p[act], n[act]
+    done = torch.zeros(act.shape, dtype=torch.bool, device=p.device)  # reached a node of the cut
+    live = torch.arange(act.numel(), device=p.device)
+    while live.numel() > 0:
+        nd = node[live]
+        in_cut = (cut[live] == nd[:, None]).any(1)
+        done[live[in_cut]] = True
+        par = bvh.parent[nd]
+        step = ~in_cut & (par >= 0)
+        live, nd, par = live[step], nd[step], par[step]
+        if live.numel() == 0:
+            break
+        imp, c0 = bvh._child_importance(par, pa[live], na[live])
+        total = imp.sum(1)
+        mine = imp.gather(1, (nd - c0)[:, None]).squeeze(1)
+        prob[live] = prob[live] * torch.where(total > 0, mine / total.clamp(min=1e-300), 0.0)
+        node[live] = par
+    out[act] = torch.where(done, prob, 0.0)
+    return out
 
 
 def split_variance(

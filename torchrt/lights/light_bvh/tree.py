@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import torch
 
-from torchrt.lights.light_bvh import split
+from torchrt.lights.light_bvh import native, split
 from torchrt.lights.light_bvh.bounds import LightBounds
 from torchrt.lights.light_bvh.build import DEFAULT_BUCKETS, DEFAULT_DISTANCE_CLAMP, DEFAULT_MAX_DEPTH, build_fields
 from torchrt.lights.light_bvh.importance import _NUM_FEAT, _ONE_MINUS_EPS, F64, _as_points, _importance
@@ -170,6 +170,8 @@ class LightBVH:
             ``(leaf (N,), pmf (N,))``: leaf -1 and pmf 0 where both children of a node have zero
             importance; pmf is the probability of the leaf given the start node.
         """
+        if native.usable(p):
+            return native.descend(self, node, p, n, u)
         node = node.clone()
         u = u.clone()
         prob = torch.ones(node.shape, dtype=F64, device=node.device)
@@ -269,6 +271,11 @@ class LightBVH:
         prob = finite.to(F64)
         if self.num_nodes == 1:
             prob = torch.where(finite & self._root_alive(p, n), prob, 0.0)
+        if native.usable(p):
+            act = (finite & (node > 0)).nonzero().flatten()
+            if act.numel():
+                prob[act] = prob[act] * native.leaf_pmf(self, node[act], p[act], n[act])
+            return torch.where(finite, prob * (1 - p_inf), out)
         node = node.clone()
         act = (finite & (node > 0)).nonzero().flatten()
         while act.numel() > 0:
@@ -349,6 +356,17 @@ class LightBVH:
             the choice within its slot.
         """
         return split.sample_split(self, p, n, u, threshold, max_lights)
+
+    def split_pmf(
+        self,
+        p: torch.Tensor,
+        n: torch.Tensor | None,
+        light: torch.Tensor,
+        threshold: float = DEFAULT_SPLIT_THRESHOLD,
+        max_lights: int = DEFAULT_MAX_SPLIT_LIGHTS,
+    ) -> torch.Tensor:
+        """Probability of ``light`` within its slot of :meth:`sample_split` (see :func:`.split.split_pmf`)."""
+        return split.split_pmf(self, p, n, light, threshold, max_lights)
 
     def split_variance(
         self,

@@ -14,6 +14,12 @@ Depth follows Mitsuba 3: ``max_depth = 1`` shows emitters seen directly, ``2`` a
 lighting, and so on (``-1``: unbounded, ended by Russian roulette). Russian roulette starts at
 ``rr_depth`` with survival probability ``min(max throughput, 0.95)``.
 
+Next-event estimation takes one light sample per vertex, or, with ``split_lights > 1``, one
+below every node of the light BVH's adaptive split cut at the vertex (Conty Estevez and Kulla
+2018): each with its own shadow ray, and MIS weights whose light pdf is the light's probability
+within its slot (:meth:`~torchrt.lights.lightset.LightSet.selection_pmf`), the same pmf a
+BSDF-sampled hit on that light is weighted with.
+
 Strategies (the study flips them): ``"mis"`` (both, weighted), ``"light"`` (light sampling
 only; emitters found by BSDF sampling after a non-delta bounce are ignored), ``"bsdf"``
 (BSDF sampling only; delta lights are then invisible).
@@ -34,7 +40,8 @@ import torch
 from torchrt.geometry.frame import orthonormal_basis
 from torchrt.geometry.offset import spawn_rays, spawn_rays_to
 from torchrt.integrators.base import ShadingContext
-from torchrt.lights.lightset import LightSet
+from torchrt.lights.light_bvh import DEFAULT_SPLIT_THRESHOLD
+from torchrt.lights.lightset import LightSet, check_split_options
 from torchrt.materials.table import MaterialTable
 from torchrt.sampling.samplers import BOUNCE_DIMENSIONS, CAMERA_DIMENSIONS, Sampler
 from torchrt.scene.scene import Scene, SurfaceInteraction
@@ -78,6 +85,23 @@ class PathOptions:
             raise ValueError(f"max_depth must be -1 (unbounded) or >= 1, got {self.max_depth}")
         if self.rr_depth < 1:
             raise ValueError(f"rr_depth must be >= 1, got {self.rr_depth}")
+
+
+@dataclass(frozen=True)
+class _Vertex:
+    """What next-event estimation reads of a path vertex, one row per light sample."""
+
+    p: torch.Tensor
+    ng: torch.Tensor
+    s: torch.Tensor
+    t: torch.Tensor
+    ns: torch.Tensor
+    wo: torch.Tensor
+    beta: torch.Tensor
+    mat: torch.Tensor
+    lane: torch.Tensor
+    smooth: torch.Tensor
+    uv: torch.Tensor | None
 
 
 def _power_heuristic(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -204,17 +228,24 @@ def shade_path(
         # ---- next-event estimation
         if use_light and lights.count:
             smooth = materials.delta_only(mat)
-            ls = lights.sample_li(p, ns, u_sel_lobe[:, 0], u_light)
-            wl = _to_local(ls.wi, s, t, ns)
-            f, pdf_b = materials.eval_pdf(mat, wo, wl, with_pdf=use_bsdf_hits, uv=uv)
-            ok = ls.valid & ~smooth & (f > 0).any(1)
+            if lights.split_lights > 1:
+                # several light samples per vertex (the light BVH's split cut); rows of the vertex by owner
+                ls, owner = lights.sample_li_split(p, ns, u_sel_lobe[:, 0], u_light)
+                at = _Vertex(*_take(owner, p, ng, s, t, ns, wo, beta, mat, lane, smooth),
+                             uv.index_select(0, owner) if uv is not None else None)  # fmt: skip
+            else:
+                ls = lights.sample_li(p, ns, u_sel_lobe[:, 0], u_light)
+                at = _Vertex(p, ng, s, t, ns, wo, beta, mat, lane, smooth, uv)
+            wl = _to_local(ls.wi, at.s, at.t, at.ns)
+            f, pdf_b = materials.eval_pdf(at.mat, at.wo, wl, with_pdf=use_bsdf_hits, uv=at.uv)
+            ok = ls.valid & ~at.smooth & (f > 0).any(1)
             if pdf_b is None:
                 pdf_b = torch.zeros_like(ls.pdf)
             w_l = torch.where(ls.delta, torch.ones_like(ls.pdf), _power_heuristic(ls.pdf, pdf_b))
-            nee = beta * f * ls.radiance * (w_l / ls.pdf.clamp(min=1e-30))[:, None]
+            nee = at.beta * f * ls.radiance * (w_l / ls.pdf.clamp(min=1e-30))[:, None]
             test = ok.nonzero().flatten()
             if test.numel():
-                pf, nf = p.index_select(0, test), ng.index_select(0, test)
+                pf, nf = at.p.index_select(0, test), at.ng.index_select(0, test)
                 so, sd, t_max = spawn_rays_to(pf, nf, ls.point.index_select(0, test))
                 so_inf, sd_inf = spawn_rays(pf, nf, ls.wi.index_select(0, test))
                 fin = ls.finite.index_select(0, test)
@@ -224,9 +255,9 @@ def shade_path(
                 blocked = scene.occluded(so, sd, t_max)
                 vis = (~blocked).to(dt)[:, None]
                 nee_vis = torch.nan_to_num(nee.index_select(0, test) * vis, nan=0.0, posinf=0.0)
-                radiance.index_add_(0, lane.index_select(0, test), nee_vis)
+                radiance.index_add_(0, at.lane.index_select(0, test), nee_vis)
                 if depth >= 1:
-                    indirect.index_add_(0, lane.index_select(0, test), nee_vis)
+                    indirect.index_add_(0, at.lane.index_select(0, test), nee_vis)
         # ---- BSDF sampling
         bs = materials.sample(mat, wo, u_sel_lobe[:, 1], u_bsdf, uv)
         beta = beta * bs.weight
@@ -284,7 +315,10 @@ class PathIntegrator:
     (:data:`STRATEGIES`), ``hide_emitters`` (False, True or ``"specular"``), ``light_sampler``
     (``"uniform"`` | ``"power"`` | ``"bvh"``), ``sphere_sampling`` (``"cone"`` | ``"area"``),
     ``regularize`` (0, or the GGX roughness given to delta lobes after a non-delta bounce,
-    shrinking as ``regularize * spp^(-1/4)``; lesson L16).
+    shrinking as ``regularize * spp^(-1/4)``; lesson L16), ``split_lights`` (1; up to this many
+    light samples and shadow rays per vertex, one below each node of the light BVH's adaptive
+    split cut, needs ``light_sampler="bvh"``; Conty Estevez and Kulla 2018) and
+    ``split_threshold`` (0.9, the splitting error above which a node is split).
     """
 
     splits_indirect = True
@@ -295,6 +329,7 @@ class PathIntegrator:
         options: dict[str, object] = {
             "max_depth": None, "rr_depth": 5, "strategy": "mis", "hide_emitters": False,
             "light_sampler": DEFAULT_LIGHT_SAMPLER, "sphere_sampling": "cone", "regularize": 0.0,
+            "split_lights": 1, "split_threshold": DEFAULT_SPLIT_THRESHOLD,
         }  # fmt: skip
         if self.direct:
             del options["max_depth"], options["rr_depth"]
@@ -307,11 +342,15 @@ class PathIntegrator:
 
         Raises:
             ValueError: an unknown light sampler, sphere sampling or strategy, a ``regularize``
-                outside [0, 1], a bad ``hide_emitters`` or ``max_depth``.
+                outside [0, 1], a bad ``hide_emitters`` or ``max_depth``, splitting options out of
+                range or splitting without the light BVH.
         """
         defaults = getattr(scene, "render_options", {}) or {}
         light_sampler = str(options.get("light_sampler", DEFAULT_LIGHT_SAMPLER))
         sphere_sampling = str(options.get("sphere_sampling", "cone"))
+        split_lights = options.get("split_lights", 1)
+        split_threshold = options.get("split_threshold", DEFAULT_SPLIT_THRESHOLD)
+        check_split_options(light_sampler, split_lights, split_threshold)  # type: ignore[arg-type]
         lights, table = scene.cached(
             ("path", light_sampler, sphere_sampling),
             lambda: (
@@ -319,6 +358,8 @@ class PathIntegrator:
                 MaterialTable(scene.materials, device=scene.device, emitters=scene.shape_emitters),
             ),
         )
+        if split_lights != 1:
+            lights = lights.with_split(split_lights, split_threshold)  # type: ignore[arg-type]
         regularize = float(options.get("regularize", 0.0))  # type: ignore[arg-type]
         if not 0.0 <= regularize <= 1.0:
             raise ValueError(f"regularize must be in [0, 1] (a GGX roughness), got {regularize}")

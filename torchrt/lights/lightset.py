@@ -24,6 +24,7 @@ References:
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,15 +33,33 @@ from typing import Any
 import torch
 
 from torchrt.channels import luminance
+from torchrt.lights.light_bvh import DEFAULT_SPLIT_THRESHOLD
 from torchrt.lights.sampling import sphere_area_sample, sphere_cone_sample, triangle_area_sample
 from torchrt.lights.selection import LIGHT_SAMPLERS, make_light_sampler
 
-__all__ = ["SPHERE_SAMPLING", "LightSet", "LightSetSample", "luminance", "spot_falloff"]
+__all__ = ["MAX_SPLIT_LIGHTS", "SPHERE_SAMPLING", "LightSet", "LightSetSample", "check_split_options", "luminance",
+           "spot_falloff"]  # fmt: skip
 
 SPHERE_SAMPLING = ("cone", "area")
 
 _TRI, _SPH, _POINT, _INF, _DIR = 0, 1, 2, 3, 4
 _KINDS = 5
+#: Most lights per shading point that splitting may take (shadow rays per vertex).
+MAX_SPLIT_LIGHTS = 64
+# Offsets of the 2D point-on-light uniforms of the split slots after the first: multiples of the
+# R2 sequence's generator (Roberts 2018), so that each slot's pair stays uniform.
+_R2 = (0.7548776662466927, 0.5698402909980532)
+
+
+def check_split_options(light_sampler: str, split_lights: int, split_threshold: float) -> None:
+    """Raise ``ValueError`` for splitting options out of range, or splitting without the light BVH."""
+    if isinstance(split_lights, bool) or not isinstance(split_lights, int) or not 1 <= split_lights <= MAX_SPLIT_LIGHTS:
+        raise ValueError(f"split_lights must be an integer in 1..{MAX_SPLIT_LIGHTS}, got {split_lights!r}")
+    if not 0.0 <= float(split_threshold) <= 1.0:
+        raise ValueError(f"split_threshold must be in [0, 1], got {split_threshold!r}")
+    if split_lights > 1 and light_sampler != "bvh":
+        raise ValueError(f"split_lights={split_lights} needs light_sampler='bvh' (splitting walks the light BVH), "
+                         f"got light_sampler={light_sampler!r}")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -99,16 +118,30 @@ class LightSet:
         scene: a built :class:`~torchrt.scene.Scene` (``shape_emitters`` and ``emitters`` are read).
         light_sampler: ``"uniform"``, ``"power"`` or ``"bvh"`` (:data:`~torchrt.lights.selection.LIGHT_SAMPLERS`).
         sphere_sampling: ``"cone"`` or ``"area"``.
+        split_lights: lights per shading point for :meth:`sample_li_split`, by the light BVH's
+            adaptive tree splitting (1: one light, :meth:`sample_li`; more needs ``"bvh"``).
+        split_threshold: the splitting error above which a node of the light BVH is split
+            (0 to 1; :func:`~torchrt.lights.light_bvh.split.sample_split`).
 
     Raises:
-        ValueError: an unknown light sampler or sphere sampling strategy.
+        ValueError: an unknown light sampler or sphere sampling strategy, or splitting options
+            out of range or without the light BVH.
     """
 
-    def __init__(self, scene: Any, light_sampler: str = "power", sphere_sampling: str = "cone") -> None:
+    def __init__(
+        self,
+        scene: Any,
+        light_sampler: str = "power",
+        sphere_sampling: str = "cone",
+        split_lights: int = 1,
+        split_threshold: float = DEFAULT_SPLIT_THRESHOLD,
+    ) -> None:
         if light_sampler not in LIGHT_SAMPLERS:
             raise ValueError(f"unknown light_sampler {light_sampler!r}; available: {', '.join(LIGHT_SAMPLERS)}")
         if sphere_sampling not in SPHERE_SAMPLING:
             raise ValueError(f"unknown sphere_sampling {sphere_sampling!r}; available: {', '.join(SPHERE_SAMPLING)}")
+        check_split_options(light_sampler, split_lights, split_threshold)
+        self.split_lights, self.split_threshold = int(split_lights), float(split_threshold)
         prims = scene.primitives()
         self.sphere_sampling = sphere_sampling
         self.device, dtype = scene.device, scene.dtype
@@ -157,6 +190,17 @@ class LightSet:
         self.sampler = None
         if self.count:
             self.sampler = self._make_sampler(light_sampler)
+
+    def with_split(self, split_lights: int, split_threshold: float = DEFAULT_SPLIT_THRESHOLD) -> LightSet:
+        """This light set with other splitting options, sharing its lights and light BVH (no rebuild).
+
+        Raises:
+            ValueError: as the constructor, for the splitting options.
+        """
+        check_split_options(self.sampler_name, split_lights, split_threshold)
+        out = copy.copy(self)
+        out.split_lights, out.split_threshold = int(split_lights), float(split_threshold)
+        return out
 
     # ------------------------------------------------------------------ construction
     def _areas(self) -> torch.Tensor:
@@ -216,11 +260,18 @@ class LightSet:
         return light, pmf.to(p.dtype)
 
     def selection_pmf(self, p: torch.Tensor, n: torch.Tensor, light: torch.Tensor) -> torch.Tensor:
-        """Probability that :meth:`sample_li` at ``(p, n)`` chooses ``light`` (0 for -1)."""
+        """Probability that :meth:`sample_li` at ``(p, n)`` chooses ``light`` (0 for -1).
+
+        With splitting, the probability of ``light`` within its slot of :meth:`sample_li_split`
+        (:func:`~torchrt.lights.light_bvh.split.split_pmf`).
+        """
         if self.sampler is None:
             return torch.zeros(light.shape, dtype=p.dtype, device=p.device)
         li = light.clamp(min=0)
-        pmf = self.sampler.pmf(li, p, n)
+        if self.split_lights > 1:
+            pmf = self.sampler.bvh.split_pmf(p, n, li, self.split_threshold, self.split_lights)
+        else:
+            pmf = self.sampler.pmf(li, p, n)
         return torch.where(light >= 0, pmf.to(p.dtype), torch.zeros_like(p[:, 0]))
 
     # ------------------------------------------------------------------ sampling
@@ -240,6 +291,47 @@ class LightSet:
         if self.count == 0 or num == 0:
             return LightSetSample(wi, rad, pdf, delta, point, normal, finite, valid)
         light, pmf = self._select(p, n, u_select)
+        return self._sample_chosen(p, light, pmf, u)
+
+    def sample_li_split(
+        self, p: torch.Tensor, n: torch.Tensor, u_select: torch.Tensor, u: torch.Tensor
+    ) -> tuple[LightSetSample, torch.Tensor]:
+        """Up to ``split_lights`` light samples per shading point, one per node of the light BVH's split cut.
+
+        The lights come from :func:`~torchrt.lights.light_bvh.split.sample_split` (one stochastic
+        descent below every node of the cut at ``(p, n)``); ``u_select`` (N,) is rotated by
+        multiples of the golden ratio for the other slots, and the point on the ``j``-th light uses
+        ``u`` (N,2) rotated by ``j`` times the R2 generator (each slot's pair stays uniform). Each
+        sample's ``pdf`` includes its slot's pmf, so ``sum_j f_j L_j / pdf_j`` over a point's
+        samples estimates its direct light without bias (Conty Estevez and Kulla 2018, sec. 5).
+
+        Returns:
+            ``(samples, owner)``: a :class:`LightSetSample` with one row per occupied slot, and
+            ``owner`` (S,) int64, the row of ``p`` each sample belongs to (ascending).
+        """
+        if self.split_lights == 1 or self.count == 0 or p.shape[0] == 0:
+            return self.sample_li(p, n, u_select, u), torch.arange(p.shape[0], device=p.device)
+        assert self.sampler is not None
+        light, pmf, mask = self.sampler.bvh.sample_split(p, n, u_select, self.split_threshold, self.split_lights)
+        owner, col = mask.nonzero(as_tuple=True)
+        shift = torch.tensor(_R2, dtype=u.dtype, device=u.device) * col[:, None].to(u.dtype)
+        u_slot = torch.remainder(u.index_select(0, owner) + shift, 1.0)
+        sample = self._sample_chosen(p.index_select(0, owner), light[owner, col], pmf[owner, col].to(p.dtype), u_slot)
+        return sample, owner
+
+    def _sample_chosen(
+        self, p: torch.Tensor, light: torch.Tensor, pmf: torch.Tensor, u: torch.Tensor
+    ) -> LightSetSample:
+        """Points on the chosen lights ``light`` (N,) (-1: none) chosen with probability ``pmf`` (N,)."""
+        num = p.shape[0]
+        dt, dev = p.dtype, p.device
+        wi, rad, point, normal = (torch.zeros_like(p) for _ in range(4))
+        pdf = torch.zeros(num, dtype=dt, device=dev)
+        delta = torch.zeros(num, dtype=torch.bool, device=dev)
+        finite = torch.ones(num, dtype=torch.bool, device=dev)
+        valid = torch.zeros(num, dtype=torch.bool, device=dev)
+        if num == 0:
+            return LightSetSample(wi, rad, pdf, delta, point, normal, finite, valid)
         safe = light.clamp(min=0)
         kind = torch.where(light >= 0, self.kind.index_select(0, safe), -1)
         local = self.local.index_select(0, safe)

@@ -30,6 +30,7 @@ MAX_SIDE = 1 << 16
 OPTION_FLAGS = {
     "max_depth": "--max-depth", "rr_depth": "--rr-depth", "light_sampler": "--light-sampler",
     "sphere_sampling": "--sphere-sampling", "strategy": "--strategy", "hide_emitters": "--hide-emitters",
+    "split_lights": "--split-lights", "split_threshold": "--split-threshold",
 }  # fmt: skip
 NON_FINITE_NOTE = (
     "A finished render is always written: pixels whose value came out NaN or infinite are counted, "
@@ -544,6 +545,12 @@ def _render_parser(sub: Any) -> None:
                    help=f"path/direct: light selection (default {path['light_sampler']})")
     r.add_argument("--sphere-sampling", choices=SPHERE_SAMPLING,
                    help=f"path/direct: sphere lights (default {path['sphere_sampling']})")
+    r.add_argument("--split-lights", type=int, metavar="K",
+                   help="path/direct: up to K light samples and shadow rays per vertex by the light BVH's adaptive "
+                        "splitting (needs --light-sampler bvh; default 1, one light)")  # fmt: skip
+    r.add_argument("--split-threshold", type=float, metavar="E",
+                   help=f"path/direct: split light BVH nodes whose splitting error exceeds E in [0, 1] (default "
+                        f"{path['split_threshold']})")  # fmt: skip
     r.add_argument("--strategy", choices=STRATEGIES,
                    help=f"path/direct: both strategies MIS-weighted or one only (default {path['strategy']})")
     r.add_argument("--adaptive", choices=ADAPTIVE_MODES, help="adaptive sampling: quality (stop at --target) or budget")

@@ -7,6 +7,9 @@ option is checked; and splitting lowers the variance per vertex on many lights.
 
 from __future__ import annotations
 
+import math
+import time
+
 import pytest
 import torch
 import trimesh
@@ -102,3 +105,21 @@ def test_one_split_light_is_the_plain_light_bvh() -> None:
     a = render(scene, spp=2, integrator="direct", light_sampler="bvh", seed=3)["color"]
     b = render(scene, spp=2, integrator="direct", light_sampler="bvh", split_lights=1, seed=3)["color"]
     assert torch.equal(a, b)
+
+
+def test_splitting_is_more_efficient_than_one_light_sample_on_many_lights() -> None:
+    """Variance x time (the best of three interleaved renders) on 1,024 lights: a loose band around the ~2x of
+    benchmarks/bench_nee_splitting.py, which measures it properly."""
+    scene = load_builtin("many_lights", count=1024, resolution=(48, 36))
+    kw = {"spp": 8, "integrator": "direct", "sampler": "independent", "light_sampler": "bvh", "hide_emitters": True}
+    render(scene, spp=1, integrator="direct", light_sampler="bvh")  # build the scene and the light set
+    best = {1: math.inf, 8: math.inf}
+    var = {}
+    for _ in range(3):
+        for k in (1, 8):
+            t0 = time.perf_counter()
+            out = render(scene, seed=5, split_lights=k, **kw)
+            best[k] = min(best[k], time.perf_counter() - t0)
+            var[k] = float(out["variance"].mean())
+    assert var[1] > 2.0 * var[8]
+    assert (var[1] * best[1]) / (var[8] * best[8]) > 1.0

@@ -36,10 +36,15 @@ def test_every_lesson_direction_agrees(quick_results):
     assert by["L1"].numbers["variance_ratio"] > 1.2
     assert -1.3 < by["L2"].numbers["variance_slope"] < -0.7
     assert by["L5"].numbers["variance_ratio_16spp"] > 1.2
+    # low discrepancy gains more where less of the image is penumbra (the back-lit bunny)
+    assert by["L5"].numbers["variance_ratio_16spp_back_lit"] > by["L5"].numbers["variance_ratio_16spp"]
     assert by["L3"].numbers["variance_ratio"] > 1.5  # cone sampling of sphere lights
     assert by["L4"].numbers["variance_ratio"] > 1.0 and by["L4"].numbers["many_lights_256_ratio"] > 2.0
+    assert by["L4"].numbers["many_lights_split_variance_ratio"] > 1.5  # splitting in NEE, 8 lights per vertex
     assert by["L12"].numbers["relative_variance_ratio"] > 1.5  # the light in the corner is harder
     assert by["L18"].numbers["variance_ratio"] > 3.0
+    assert by["L18"].numbers["factor_sobol_bunny"] == pytest.approx(by["L5"].numbers["variance_ratio_16spp"])
+    assert 3.0 < by["L18"].numbers["product_of_lessons"] < by["L18"].numbers["variance_ratio"]
     assert by["L10"].numbers["error_ratio"] > 1.1  # budget-driven beats uniform at equal samples
     assert by["L10"].numbers["quality_spp"] < by["L10"].numbers["uniform_spp_equal"]
     assert by["L11"].numbers["correlation_pooled"] > by["L11"].numbers["correlation_pixel"]

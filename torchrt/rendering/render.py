@@ -104,7 +104,9 @@ def render(
             ``rr_depth`` (5), ``strategy`` (``"mis"`` | ``"light"`` | ``"bsdf"``),
             ``hide_emitters`` (False; True hides emitters seen directly, as Mitsuba's; ``"specular"``
             also those seen through mirrors and glass), ``light_sampler`` (``"uniform"`` | ``"power"`` | ``"bvh"``),
-            ``sphere_sampling`` (``"cone"`` | ``"area"``), ``regularize`` (0: off; else the GGX
+            ``sphere_sampling`` (``"cone"`` | ``"area"``), ``split_lights`` (1; up to this many light
+            samples per vertex by the light BVH's adaptive splitting, with ``light_sampler="bvh"``),
+            ``split_threshold`` (0.9), ``regularize`` (0: off; else the GGX
             roughness given to delta lobes after a non-delta bounce, shrinking as
             ``regularize * spp^(-1/4)``; lesson L16). ``ao``: ``max_distance`` (default
             inf), ``ao_sampling`` (``"cosine"`` (default) or ``"uniform"``).

@@ -21,7 +21,10 @@ from torchrt.study.core import (
     variance_over_seeds,
 )
 
-__all__ = ["lesson_l1", "lesson_l2", "lesson_l3", "lesson_l4", "lesson_l12", "lesson_l18"]
+#: Lights per vertex of the splitting rows of L4 (the light BVH's split cut; benchmarks/bench_nee_splitting.py).
+SPLIT_LIGHTS = 8
+
+__all__ = ["SPLIT_LIGHTS", "lesson_l1", "lesson_l2", "lesson_l3", "lesson_l4", "lesson_l12", "lesson_l18"]
 
 
 def lesson_l1(quick: bool = False, cache_dir: Path | None = None) -> LessonResult:
@@ -108,6 +111,8 @@ def lesson_l4(quick: bool = False, cache_dir: Path | None = None) -> LessonResul
     ref = reference(scene, res, ref_spp, cache_dir, integrator="direct", light_sampler="power", **LIGHT_OPTIONS)
     timed = {m: timed_variance_over_seeds(scene, res, 4, seeds, ref, "direct", light_sampler=m, base_seed=500,
                                           **LIGHT_OPTIONS) for m in ("uniform", "bvh")}  # fmt: skip
+    timed["split"] = timed_variance_over_seeds(scene, res, 4, seeds, ref, "direct", light_sampler="bvh",
+                                               split_lights=SPLIT_LIGHTS, base_seed=500, **LIGHT_OPTIONS)  # fmt: skip
     var = {m: v for m, (v, _) in timed.items()}
     eff = efficiency_ratio(*timed["uniform"], *timed["bvh"])
     var_area = variance_over_seeds(scene, res, 4, seeds, ref, "direct", light_sampler="uniform", sphere_sampling="area",
@@ -116,7 +121,9 @@ def lesson_l4(quick: bool = False, cache_dir: Path | None = None) -> LessonResul
     both = var_area / var["bvh"]
     numbers = {"variance_uniform": var["uniform"], "variance_bvh": var["bvh"], "variance_ratio": ratio,
                "l3_l4_together": both, "seconds_per_sample_uniform": timed["uniform"][1],
-               "seconds_per_sample_bvh": timed["bvh"][1], "efficiency_ratio": eff}  # fmt: skip
+               "seconds_per_sample_bvh": timed["bvh"][1], "efficiency_ratio": eff,
+               "split_variance_ratio": var["bvh"] / timed["split"][0],
+               "split_efficiency_ratio": efficiency_ratio(*timed["bvh"], *timed["split"])}  # fmt: skip
     counts = [16, 256] if quick else [16, 256, 4096]
     growth = []
     for count in counts:
@@ -130,14 +137,28 @@ def lesson_l4(quick: bool = False, cache_dir: Path | None = None) -> LessonResul
         }  # fmt: skip
         growth.append(v["uniform"] / v["bvh"])
         numbers[f"many_lights_{count}_ratio"] = growth[-1]
+    # Splitting in NEE on the most lights: one light sample per vertex against up to SPLIT_LIGHTS of them.
+    opts = {"count": counts[-1]}
+    r = reference("many_lights", res, ref_spp, cache_dir, integrator="direct", scene_options=opts,
+                  light_sampler="bvh", **LIGHT_OPTIONS)  # fmt: skip
+    many = {k: timed_variance_over_seeds("many_lights", res, 4, seeds, r, "direct", base_seed=650, scene_options=opts,
+                                         light_sampler="bvh", split_lights=k, **LIGHT_OPTIONS)
+            for k in (1, SPLIT_LIGHTS)}  # fmt: skip
+    split_var = many[1][0] / many[SPLIT_LIGHTS][0]
+    split_eff = efficiency_ratio(*many[1], *many[SPLIT_LIGHTS])
+    numbers.update({"many_lights_split_variance_ratio": split_var, "many_lights_split_efficiency_ratio": split_eff})
     fig = (
         f"variance {var['uniform']:.4f} -> {var['bvh']:.4f} ({ratio:.2f}x; equal time {eff:.2f}x); "
         f"L3+L4 together {both:.1f}x; "
         "many lights uniform/BVH " + ", ".join(f"{c}: {g:.1f}x" for c, g in zip(counts, growth, strict=True))
+        + f"; splitting ({SPLIT_LIGHTS} lights) over one BVH sample: many_lights {counts[-1]} {split_var:.2f}x "
+        f"(equal time {split_eff:.2f}x), two-light room {numbers['split_variance_ratio']:.2f}x "
+        f"(equal time {numbers['split_efficiency_ratio']:.2f}x)"
     )
     return LessonResult("L4", f"{scene}, 4 spp; many_lights", "variance 0.0306 -> 0.0124 (2.46x); L3+L4 together 7.1x",
-                        fig, ratio > 1.0 and min(growth) > 1.0, numbers, time.perf_counter() - t0,
-                        res[0] * res[1] * 3 * seeds * 4 * (3 + 2 * len(counts)))  # fmt: skip
+                        fig, ratio > 1.0 and min(growth) > 1.0 and split_var > 1.0, numbers, time.perf_counter() - t0,
+                        res[0] * res[1] * 3 * seeds * 4 * (3 + 2 * len(counts)) + res[0] * res[1] * seeds * 4 * (
+                            3 + SPLIT_LIGHTS) * 3)  # fmt: skip
 
 
 def lesson_l12(quick: bool = False, cache_dir: Path | None = None) -> LessonResult:
@@ -163,17 +184,37 @@ def lesson_l12(quick: bool = False, cache_dir: Path | None = None) -> LessonResu
 
 
 def lesson_l18(quick: bool = False, cache_dir: Path | None = None) -> LessonResult:
-    """L18: everything at once: independent + area + uniform choice vs Sobol + cone + light BVH (4 spp, direct)."""
+    """L18: everything at once: independent + area + uniform choice vs Sobol + cone + light BVH (4 spp, direct).
+
+    The talk's ~18x is the product of its three lesson figures, each from its own scene: cone
+    sampling 2.90x and the light BVH 2.46x in the two-light room, low discrepancy 2.57x on the bunny
+    under the long light (2.90 x 2.46 x 2.57 = 18.3). The same product is computed here from the
+    three factors measured one at a time (the room's chain area -> cone -> BVH, and L5's scene at
+    16 spp), beside the combined ratio on the room alone, whose low-discrepancy factor is far larger
+    (a room lit by two fully visible spheres is mostly smooth integrands; see L5).
+    """
+    from torchrt.study.patterns import L5_SCENE, ld_variance_ratio
+
     t0 = time.perf_counter()
     res, ref_spp, seeds = light_setup(quick)
     scene = "two_sphere_lights"
     ref = reference(scene, res, ref_spp, cache_dir, integrator="direct", light_sampler="power", **LIGHT_OPTIONS)
-    base = variance_over_seeds(scene, res, 4, seeds, ref, "direct", sampler="independent", light_sampler="uniform",
-                     sphere_sampling="area", base_seed=800, **LIGHT_OPTIONS)  # fmt: skip
-    best = variance_over_seeds(scene, res, 4, seeds, ref, "direct", sampler="sobol", light_sampler="bvh",
-                     sphere_sampling="cone", base_seed=800, **LIGHT_OPTIONS)  # fmt: skip
+    chain = [("independent", "area", "uniform"), ("independent", "cone", "uniform"), ("independent", "cone", "bvh"),
+             ("sobol", "cone", "bvh")]  # fmt: skip
+    var = [variance_over_seeds(scene, res, 4, seeds, ref, "direct", sampler=s, light_sampler=ls, sphere_sampling=c,
+                               base_seed=800, **LIGHT_OPTIONS) for s, c, ls in chain]  # fmt: skip
+    base, best = var[0], var[-1]
     ratio = base / best
-    fig = f"variance {base:.4f} -> {best:.4f} ({ratio:.1f}x)"
-    return LessonResult("L18", f"{scene}, 4 spp", "~18x overall", fig, ratio > 3.0,
-                        {"variance_baseline": base, "variance_all": best, "variance_ratio": ratio},
-                        time.perf_counter() - t0, res[0] * res[1] * 3 * seeds * 8)  # fmt: skip
+    f_cone, f_bvh, f_ld = (var[i] / var[i + 1] for i in range(3))
+    # L5's images (same seeds): the factor is L5's 16-spp ratio
+    ld_bunny = ld_variance_ratio(L5_SCENE, (res[0], res[0]), 16, seeds, ref_spp, cache_dir, base_seed=200)
+    product = f_cone * f_bvh * ld_bunny
+    fig = (f"variance {base:.4f} -> {best:.4f} ({ratio:.1f}x: area -> cone {f_cone:.2f}x, uniform -> BVH "
+           f"{f_bvh:.2f}x, independent -> Sobol {f_ld:.2f}x); the talk's product of lesson figures "
+           f"(cone x BVH x L5's low discrepancy {ld_bunny:.2f}x): {product:.1f}x")  # fmt: skip
+    return LessonResult("L18", f"{scene}, 4 spp; {L5_SCENE}, 16 spp", "~18x overall (2.90 x 2.46 x 2.57)", fig,
+                        ratio > 3.0 and product > 3.0,
+                        {"variance_baseline": base, "variance_all": best, "variance_ratio": ratio,
+                         "factor_cone": f_cone, "factor_bvh": f_bvh, "factor_sobol": f_ld,
+                         "factor_sobol_bunny": ld_bunny, "product_of_lessons": product},
+                        time.perf_counter() - t0, res[0] * res[1] * 3 * seeds * (4 * 4 + 2 * 16))  # fmt: skip

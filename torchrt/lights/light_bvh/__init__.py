@@ -12,7 +12,10 @@ child with probability proportional to its importance at the shading point, pbrt
 probability of a given light by walking from its leaf to the root. Infinite lights are chosen
 apart from the tree, with probability ``n_inf / (n_inf + 1)``; zero-power lights are never
 chosen (:mod:`.tree`). :meth:`LightBVH.sample_split` adds the paper's adaptive tree splitting,
-one light below each node of a cut chosen by an error measure (:mod:`.split`).
+one light below each node of a cut chosen by an error measure, and :meth:`LightBVH.split_pmf` the
+probability of a light within its slot, which MIS needs when next-event estimation splits
+(:mod:`.split`). On the CPU the descent, the pmf and splitting run in the native kernel
+(:mod:`.native`); the level-by-level tensor code is the reference and the path elsewhere.
 :class:`BVHLightSampler` puts the tree behind the light-sampler interface of
 :mod:`torchrt.lights.selection` (:mod:`.sampler`), and :func:`point_contributions` and
 :func:`selection_variance` compare selection pmfs without rendering (:mod:`.estimator`).

@@ -19,20 +19,47 @@ from torchrt.study.core import (
     loglog_slope,
     reference,
     timed_variance_over_seeds,
+    variance_over_seeds,
 )
 
 __all__ = [
-    "high_frequency_fraction", "is_net", "l2_star_discrepancy", "lesson_l5", "lesson_l6", "lesson_l7", "lesson_l8",
+    "L5_CONTRAST_SCENE", "L5_SCENE", "high_frequency_fraction", "is_net", "l2_star_discrepancy", "ld_variance_ratio",
+    "lesson_l5", "lesson_l6", "lesson_l7", "lesson_l8",
     "lesson_l13", "pattern_image", "power_spectrum", "radial_power_spectrum",
 ]  # fmt: skip
 
 
+#: L5's scene: the bunny lit from above and in front by a long skinny triangle light, as in the talk.
+L5_SCENE = "bunny_long_light"
+#: The same bunny lit from behind by a short one: little of the image in penumbra (the contrast row).
+L5_CONTRAST_SCENE = "bunny_skinny_light"
+
+
+def ld_variance_ratio(
+    scene: str, res: tuple[int, int], spp: int, seeds: int, ref_spp: int, cache_dir: Path | None, base_seed: int = 200,
+    **options: object,
+) -> float:  # fmt: skip
+    """Variance of independent over Sobol samples of ``scene`` (direct lighting) at ``spp``, ``seeds`` renders each."""
+    ref = reference(scene, res, ref_spp, cache_dir, integrator="direct", **options)
+    v = {s: variance_over_seeds(scene, res, spp, seeds, ref, "direct", sampler=s, base_seed=base_seed, **options)
+         for s in ("independent", "sobol")}  # fmt: skip
+    return v["independent"] / v["sobol"]
+
+
 def lesson_l5(quick: bool = False, cache_dir: Path | None = None) -> LessonResult:
-    """L5: low-discrepancy (Sobol-Owen) vs independent samples at 16 spp: bunny under a skinny triangle light."""
+    """L5: low-discrepancy (Sobol-Owen) vs independent samples at 16 spp: bunny under a long skinny triangle light.
+
+    How much low discrepancy gains depends on how much of the image is in penumbra, where the
+    pixel's integrand over the light is discontinuous (Owen-scrambled nets: variance about
+    ``N^-1.5`` there, against ``N^-3`` for smooth integrands; Owen 1997). The talk's scene lights the bunny
+    from above and in front with a long light, so most of the bunny is partly shadowed by itself;
+    the contrast row lights it from behind with a short one (``bunny_skinny_light``), where the
+    ratio is several times larger.
+    """
     t0 = time.perf_counter()
     res, ref_spp, seeds = light_setup(quick)
     res = (res[0], res[0])
-    scene = "bunny_skinny_light"
+    scene = L5_SCENE
     ref = reference(scene, res, ref_spp, cache_dir, integrator="direct")
     spps = [2, 4, 8, 16]
     timed = {name: [timed_variance_over_seeds(scene, res, n, seeds, ref, "direct", sampler=name, base_seed=200)
@@ -42,18 +69,21 @@ def lesson_l5(quick: bool = False, cache_dir: Path | None = None) -> LessonResul
     eff = efficiency_ratio(*timed["independent"][-1], *timed["sobol"][-1])
     slopes = {k: loglog_slope(spps, [math.sqrt(v) for v in vs]) for k, vs in out.items()}
     halve = {k: 2 ** (-1 / v) for k, v in slopes.items()}  # sample-count factor that halves the RMSE
+    contrast = ld_variance_ratio(L5_CONTRAST_SCENE, res, 16, seeds, ref_spp, cache_dir, base_seed=200)
     fig = (f"variance {ratio:.2f}x lower at 16 spp (equal time {eff:.2f}x); "
            f"RMSE slope independent {slopes['independent']:.2f}, "
-           f"sobol {slopes['sobol']:.2f} ({halve['sobol']:.1f}x rays to halve the error)")  # fmt: skip
+           f"sobol {slopes['sobol']:.2f} ({halve['sobol']:.1f}x rays to halve the error); "
+           f"lit from behind by a short light ({L5_CONTRAST_SCENE}): {contrast:.1f}x")  # fmt: skip
     seed = "variance 2.57x lower; ~2.5x rays to halve error (instead of 4x)"
     return LessonResult("L5", f"{scene}, direct lighting", seed,
                         fig, ratio > 1.2 and slopes["sobol"] < slopes["independent"],
                         {"variance_ratio_16spp": ratio, "efficiency_ratio_16spp": eff,
+                         "variance_ratio_16spp_back_lit": contrast,
                          "seconds_per_sample_independent": timed["independent"][-1][1],
                          "seconds_per_sample_sobol": timed["sobol"][-1][1],
                          "error_slope_independent": slopes["independent"],
                          "error_slope_sobol": slopes["sobol"], "rays_to_halve_error_sobol": halve["sobol"]},
-                        time.perf_counter() - t0, res[0] * res[1] * 3 * seeds * 2 * sum(spps))  # fmt: skip
+                        time.perf_counter() - t0, res[0] * res[1] * 3 * seeds * 2 * (sum(spps) + 16))  # fmt: skip
 
 
 def is_net(points: torch.Tensor, m: int) -> dict[str, bool]:

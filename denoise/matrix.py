@@ -30,13 +30,17 @@ from denoise.evaluate import evaluate
 if TYPE_CHECKING:
     from torchrt.study import LessonResult
 
-__all__ = ["DENOISERS", "SAMPLERS", "MatrixCell", "lesson_l19", "matrix_figure", "matrix_table",
-           "sampler_denoiser_matrix"]  # fmt: skip
+__all__ = [
+    "DENOISERS", "MATRIX_SEEDS", "SAMPLERS", "MatrixCell", "average_over_seeds", "lesson_l19", "matrix_figure",
+    "matrix_over_seeds", "matrix_table", "ratio_over_seeds", "sampler_denoiser_matrix",
+]  # fmt: skip
 
 SAMPLERS = ("independent", "stratified", "sobol", "pmj02", "zsobol")
 #: The denoisers of the matrix; those needing ``pyoidn`` are left out where it is missing.
 DENOISERS = ("noisy", "atrous", "bilateral", "svgf", "oidn", "temporal_oidn")
 SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
+#: Seeds of the noisy frames in the full L19 (each cell's numbers are means over them).
+MATRIX_SEEDS = (0, 1, 2, 3)
 
 
 @dataclass(frozen=True)
@@ -138,8 +142,50 @@ def sampler_denoiser_matrix(
     return cells
 
 
+def matrix_over_seeds(seeds: Sequence[int], **options: Any) -> list[MatrixCell]:
+    """:func:`sampler_denoiser_matrix` once per seed of the noisy frames (the references stay shared)."""
+    return [cell for seed in seeds for cell in sampler_denoiser_matrix(seed=seed, **options)]
+
+
+def average_over_seeds(cells: Sequence[MatrixCell]) -> list[MatrixCell]:
+    """One cell per (scene, spp, sampler, denoiser): the means of its seeds' metrics (``seed`` is the first)."""
+    groups: dict[tuple[str, int, str, str], list[MatrixCell]] = {}
+    for c in cells:
+        groups.setdefault((c.scene, c.spp, c.sampler, c.denoiser), []).append(c)
+    out = []
+    for (scene, spp, sampler, denoiser), group in groups.items():
+        def mean(field: str, group: list[MatrixCell] = group) -> float:
+            return sum(getattr(c, field) for c in group) / len(group)
+
+        out.append(MatrixCell(scene, spp, sampler, denoiser, mean("relmse"), mean("flip"), mean("temporal_rms"),
+                              mean("high_frequency"), group[0].seed))  # fmt: skip
+    return out
+
+
+def ratio_over_seeds(
+    cells: Sequence[MatrixCell], metric: str = "flip", sampler: str = "zsobol", base: str = "independent"
+) -> dict[tuple[str, int, str], tuple[float, float, int]]:
+    """Per (scene, spp, denoiser): ``(mean, standard error, seeds)`` of ``metric(sampler) / metric(base)``.
+
+    The ratios are paired by seed (both samplers' frames of one seed); the standard error is NaN for one seed.
+    """
+    by = {(c.scene, c.spp, c.sampler, c.denoiser, c.seed): getattr(c, metric) for c in cells}
+    ratios: dict[tuple[str, int, str], list[float]] = {}
+    for (scene, spp, s, d, seed), v in by.items():
+        if s == sampler and (scene, spp, base, d, seed) in by:
+            ratios.setdefault((scene, spp, d), []).append(v / by[(scene, spp, base, d, seed)])
+    out = {}
+    for key, r in ratios.items():
+        n = len(r)
+        m = sum(r) / n
+        se = (sum((x - m) ** 2 for x in r) / (n - 1) / n) ** 0.5 if n > 1 else float("nan")
+        out[key] = (m, se, n)
+    return out
+
+
 def _index(cells: Sequence[MatrixCell]) -> dict[tuple[str, int, str, str], MatrixCell]:
-    return {(c.scene, c.spp, c.sampler, c.denoiser): c for c in cells}
+    """The cells by (scene, spp, sampler, denoiser), averaged over seeds where there are several."""
+    return {(c.scene, c.spp, c.sampler, c.denoiser): c for c in average_over_seeds(cells)}
 
 
 def matrix_table(cells: Sequence[MatrixCell], metric: str = "relmse") -> list[str]:
@@ -203,22 +249,25 @@ def lesson_l19(quick: bool = False, cache_dir: Path | None = None) -> LessonResu
     from torchrt.study import LessonResult
 
     t0 = time.perf_counter()
+    seeds: Sequence[int] = (0,)
     if quick:
         kw: dict[str, Any] = {"scenes": ("animated_room.json",), "spps": (1,), "frames": 6, "warmup": 2,
                               "resolution": (48, 36), "reference_spp": 64, "samplers": ("independent", "zsobol")}
     else:
-        kw = {}
+        kw, seeds = {}, MATRIX_SEEDS
     cache = Path(cache_dir) / "l19" if cache_dir is not None else None
-    cells = sampler_denoiser_matrix(cache_dir=cache, **kw)
-    idx = _index(cells)
+    cells = matrix_over_seeds(seeds, cache_dir=cache, **kw)
     groups = sorted({(c.scene, c.spp) for c in cells})
     denoisers = list(dict.fromkeys(c.denoiser for c in cells))
     # FLIP where it is installed: a perceptual error, not decided by a few bright pixels as relMSE can be
     metric = "flip" if all(c.flip == c.flip for c in cells) else "relmse"
-    ratios = {d: [getattr(idx[(s, n, "zsobol", d)], metric) / getattr(idx[(s, n, "independent", d)], metric)
-                  for s, n in groups] for d in denoisers}  # fmt: skip
-    mean_ratio = {d: sum(v) / len(v) for d, v in ratios.items()}
-    fig = f"zsobol / independent {metric}: " + ", ".join(f"{d} {r:.2f}" for d, r in mean_ratio.items())
+    per_seed = ratio_over_seeds(cells, metric)
+    mean_ratio = {d: sum(per_seed[(s, n, d)][0] for s, n in groups) / len(groups) for d in denoisers}
+    # the standard error of the mean over groups, from each group's own spread over the seeds
+    se = {d: (sum(per_seed[(s, n, d)][1] ** 2 for s, n in groups) ** 0.5) / len(groups) for d in denoisers}
+    spread = "" if len(seeds) == 1 else " +- "
+    fig = f"zsobol / independent {metric} ({len(seeds)} seed{'s' * (len(seeds) > 1)}): " + ", ".join(
+        f"{d} {r:.2f}" + (f"{spread}{se[d]:.2f}" if spread else "") for d, r in mean_ratio.items())
     agrees = all(r <= 1.05 for r in mean_ratio.values())
     numbers = {f"zsobol_over_independent_{metric}_{d}": r for d, r in mean_ratio.items()}
     return LessonResult("L19", f"{len(groups)} scene/spp groups x {len({c.sampler for c in cells})} samplers",

@@ -24,3 +24,17 @@ def test_cells_are_complete_and_reproducible(tmp_path):
     lines = matrix_table(cells)
     assert any(line.startswith("| zsobol |") for line in lines) and "(1.00)" in "\n".join(lines)
     assert matrix_figure(cells, tmp_path / "matrix.png").stat().st_size > 1000
+
+
+def test_seeds_are_averaged_and_paired(tmp_path):
+    from denoise.matrix import average_over_seeds, matrix_over_seeds, ratio_over_seeds
+
+    cells = matrix_over_seeds((0, 1), cache_dir=tmp_path, **SMALL)
+    assert {c.seed for c in cells} == {0, 1}
+    one = {(c.sampler, c.denoiser, c.seed): c.relmse for c in cells}
+    assert one[("zsobol", "svgf", 0)] != one[("zsobol", "svgf", 1)]  # another seed, other noise
+    avg = {(c.sampler, c.denoiser): c.relmse for c in average_over_seeds(cells)}
+    assert math.isclose(avg[("zsobol", "svgf")], (one[("zsobol", "svgf", 0)] + one[("zsobol", "svgf", 1)]) / 2)
+    mean, se, n = ratio_over_seeds(cells, "relmse")[("animated_room", 1, "svgf")]
+    paired = [one[("zsobol", "svgf", s)] / one[("independent", "svgf", s)] for s in (0, 1)]
+    assert n == 2 and math.isclose(mean, sum(paired) / 2) and se > 0

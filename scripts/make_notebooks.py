@@ -128,9 +128,9 @@ NB2 = [
     (
         "md",
         intro(
-            "# Sample patterns (lessons L6, L7, L8)\n\nPoint sets of every sampler, the elementary intervals "
-            "of 32 Sobol and pmj02 points, and the screen-space error spectrum of ZSobol (blue noise) "
-            "against per-pixel scrambled Sobol.",
+            "# Sample patterns (lessons L5, L6, L7, L8)\n\nPoint sets of every sampler, the elementary intervals "
+            "of 32 Sobol and pmj02 points, the screen-space error spectrum of ZSobol (blue noise) "
+            "against per-pixel scrambled Sobol, and low discrepancy in an image (L5).",
             "02_sample_patterns",
         ),
     ),
@@ -258,6 +258,34 @@ fig.tight_layout()
         "energy above half Nyquist": round(sum(high_frequency_fraction(x) for x in e) / len(e), 3)}
  for name, e in errs.items()}""",
     ),
+    (
+        "md",
+        """## L5: low-discrepancy sample values in an image, and why the gain depends on the scene
+
+The talk's L5 scene: the bunny lit from above and in front by a long skinny triangle light
+(`bunny_long_light`), 16 samples per pixel, independent against Sobol (Owen-scrambled). Most of the
+bunny is partly shadowed by itself, and there a pixel's integral over the light is discontinuous:
+Owen-scrambled points converge as about `N^-1.5` in variance there, against `N^-3` where the
+integrand is smooth (Owen 1997). Lit from behind by a short light (`bunny_skinny_light`), little of
+the image is in penumbra, and the same samplers differ several times more.""",
+    ),
+    (
+        "code",
+        """RES5 = (32, 32) if QUICK else (160, 160)
+fig, ax = plt.subplots(2, 2, figsize=(8, 8))
+gain = {}
+for row, name in zip(ax, ("bunny_long_light", "bunny_skinny_light")):
+    sc = load_builtin(name, resolution=RES5)
+    imgs = {s: torch.stack([render(sc, spp=16, sampler=s, seed=20 + i, integrator="direct")["color"][0]
+                            for i in range(3)]) for s in ("independent", "sobol")}
+    var = {s: float(v.var(0).mean()) for s, v in imgs.items()}
+    gain[name] = var["independent"] / var["sobol"]
+    for col, s in enumerate(("independent", "sobol")):
+        row[col].imshow(imgs[s][0].permute(1, 2, 0).clamp(0, 1) ** (1 / 2.2))
+        row[col].set_title(f"{name}: {s}, 16 spp")
+for a in ax.flat: a.set_xticks([]); a.set_yticks([])
+{k: f"{v:.1f}x less variance with Sobol" for k, v in gain.items()}""",
+    ),
     ("md", "## The study rows: L6, L7 (discrepancy) and L8 (the error spectrum)\n\n" + TABLE_MD),
     (
         "code",
@@ -350,6 +378,35 @@ for count in counts:
 plt.figure(figsize=(5, 3.5)); plt.loglog(counts, ratios, "o-")
 plt.xlabel("lights"); plt.ylabel("variance uniform / BVH")
 plt.grid(True, which="both", alpha=0.3); ratios""",
+    ),
+    (
+        "md",
+        """## Beyond the talk: splitting in next-event estimation
+
+One light sample per vertex leaves the variance of choosing *which* light. The light BVH's adaptive
+splitting (Conty Estevez and Kulla 2018) instead walks down from the root and splits every node
+whose lights would be a poor single choice from this point (their spread of distance and power is
+large), until `split_lights` nodes are held; one light is then drawn below each, each with its own
+shadow ray, MIS-weighted with the light's probability within its node. `split_lights=8` on many
+lights: the same 4 spp, several shadow rays per vertex, much less noise.
+`benchmarks/bench_nee_splitting.py` measures it at equal time.""",
+    ),
+    (
+        "code",
+        """RES_S = (32, 24) if QUICK else (192, 144)
+many = load_builtin("many_lights", count=256, resolution=RES_S)
+kws = dict(spp=4, integrator="direct", light_sampler="bvh", hide_emitters=True, sampler="independent")
+fig, ax = plt.subplots(2, 2, figsize=(9, 6.5))
+split_var = {}
+for col, k in enumerate((1, 8)):
+    out = render(many, seed=3, split_lights=k, **kws)
+    split_var[k] = float(out["variance"].mean())
+    ax[0, col].imshow(out["color"][0].permute(1, 2, 0).clamp(0, 1) ** (1 / 2.2))
+    ax[0, col].set_title(f"split_lights={k}")
+    ax[1, col].imshow(out["variance"][0].mean(0), cmap="magma", vmax=float(out["variance"].quantile(0.99)))
+    ax[1, col].set_title(f"per-pixel variance, mean {split_var[k]:.4f}")
+for a in ax.flat: a.set_xticks([]); a.set_yticks([])
+print(f"variance, one light / eight: {split_var[1] / split_var[8]:.1f}x")""",
     ),
     (
         "md",

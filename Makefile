@@ -37,6 +37,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_rays.py --out benchmarks/RESULTS.md
 	$(BIN)/python benchmarks/bench_samplers.py --out benchmarks/RESULTS.md
 	$(BIN)/python benchmarks/bench_light_bvh.py
+	$(BIN)/python benchmarks/bench_nee_splitting.py --resolution 96 72 --seeds 8
+	$(BIN)/python benchmarks/bench_lesson_ratios.py
 	$(BIN)/python benchmarks/bench_paths.py
 
 # Executed copies of the notebooks, outputs included, in docs/notebooks/ (quick mode; needs the docs extra).

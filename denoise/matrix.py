@@ -267,7 +267,7 @@ def lesson_l19(quick: bool = False, cache_dir: Path | None = None) -> LessonResu
     se = {d: (sum(per_seed[(s, n, d)][1] ** 2 for s, n in groups) ** 0.5) / len(groups) for d in denoisers}
     spread = "" if len(seeds) == 1 else " +- "
     fig = f"zsobol / independent {metric} ({len(seeds)} seed{'s' * (len(seeds) > 1)}): " + ", ".join(
-        f"{d} {r:.2f}" + (f"{spread}{se[d]:.2f}" if spread else "") for d, r in mean_ratio.items())
+        f"{d} {r:.2f}" + (f"{spread}{se[d]:.3f}" if spread else "") for d, r in mean_ratio.items())
     agrees = all(r <= 1.05 for r in mean_ratio.values())
     numbers = {f"zsobol_over_independent_{metric}_{d}": r for d, r in mean_ratio.items()}
     return LessonResult("L19", f"{len(groups)} scene/spp groups x {len({c.sampler for c in cells})} samplers",

@@ -25,7 +25,7 @@ LAYERS = {
     "torchrt.integrators": 5, "torchrt.film": 5,
     "torchrt.rendering": 6,
     "torchrt.execution": 7, "torchrt.study": 7, "torchrt.testing": 7,
-    "torchrt.cli": 8, "torchrt.__main__": 9, "torchrt": 8,
+    "torchrt.cli": 8, "torchrt.cli_outputs": 7, "torchrt.__main__": 9, "torchrt": 8,
 }  # fmt: skip
 #: What ``denoise`` may import of torchrt: the contract and the public API.
 DENOISE_MAY_IMPORT = {"torchrt", "torchrt.channels", "torchrt.io", "torchrt.execution", "torchrt.study"}

@@ -281,15 +281,9 @@ class LightSet:
         ``u_select`` (N,) chooses the light, ``u`` (N,2) the point on it. Lanes with no light
         (an empty set, or a BVH that finds none with importance) are invalid.
         """
-        num = p.shape[0]
-        dt, dev = p.dtype, p.device
-        wi, rad, point, normal = (torch.zeros_like(p) for _ in range(4))
-        pdf = torch.zeros(num, dtype=dt, device=dev)
-        delta = torch.zeros(num, dtype=torch.bool, device=dev)
-        finite = torch.ones(num, dtype=torch.bool, device=dev)
-        valid = torch.zeros(num, dtype=torch.bool, device=dev)
-        if self.count == 0 or num == 0:
-            return LightSetSample(wi, rad, pdf, delta, point, normal, finite, valid)
+        if self.count == 0 or p.shape[0] == 0:  # no light: every lane invalid
+            none = torch.full((p.shape[0],), -1, dtype=torch.int64, device=p.device)
+            return self._sample_chosen(p, none, torch.zeros_like(p[:, 0]), u)
         light, pmf = self._select(p, n, u_select)
         return self._sample_chosen(p, light, pmf, u)
 
@@ -330,7 +324,7 @@ class LightSet:
         delta = torch.zeros(num, dtype=torch.bool, device=dev)
         finite = torch.ones(num, dtype=torch.bool, device=dev)
         valid = torch.zeros(num, dtype=torch.bool, device=dev)
-        if num == 0:
+        if num == 0 or self.count == 0:
             return LightSetSample(wi, rad, pdf, delta, point, normal, finite, valid)
         safe = light.clamp(min=0)
         kind = torch.where(light >= 0, self.kind.index_select(0, safe), -1)

@@ -10,7 +10,7 @@ rounding is the tensor code's); ``-ffast-math`` must never be added.
 SOURCE = "rays.cpp"
 #: Compiled into the same library: the light BVH queries; headers every source may include.
 EXTRA_SOURCES = ["light_bvh.cpp"]
-HEADERS = ["parallel.h"]
+HEADERS = ["shared.h"]
 COMPILE_ARGS = ["-O3", "-std=c++17", "-ffp-contract=off", "-fno-math-errno", "-fvisibility=hidden"]
 #: Tried first and dropped when the compiler refuses it (then the portable code path is built).
 NATIVE_ARCH_ARGS = ["-march=native"]

@@ -17,7 +17,7 @@
 #include <cstdint>
 #include <vector>
 
-#include "parallel.h"
+#include "shared.h"
 
 #define TRT_API extern "C" __attribute__((visibility("default")))
 
@@ -40,14 +40,7 @@ namespace {
 constexpr int kFeat = 13;
 constexpr double kOneMinusEps = 1.0 - 1.1102230246251565e-16;  // 1 - 2^-53
 
-// torch's sum over a dimension of 3 accumulates from +0 in index order.
-inline double sum3(double a, double b, double c) {
-  double s = 0.0;
-  s += a;
-  s += b;
-  s += c;
-  return s;
-}
+using trt::sum3;  // shared.h: torch's order of a sum over 3 terms
 
 inline double clamp_min(double x, double lo) { return x < lo ? lo : x; }  // NaN stays NaN, as torch.clamp
 
@@ -128,13 +121,25 @@ double split_error(const TrtLightTree& t, int64_t node, const double* p) {
   return (inside || !std::isfinite(err)) ? 1.0 : err;
 }
 
+// Per-thread work space of split_cut for cuts of m slots (and the cut itself, for the callers that
+// only walk or descend from it).
+struct CutScratch {
+  explicit CutScratch(int m) : err(m), order(m), open(m), cut(m) { empties.reserve(m); }
+  std::vector<double> err;
+  std::vector<int> order, empties;
+  std::vector<uint8_t> open;
+  std::vector<int64_t> cut;
+};
+
 // split.py split_cut for one lane: rounds in which the open nodes whose error exceeds the
 // threshold are replaced by their children, granted by decreasing error (ties by slot) while slots
 // are free; the r-th granted request puts its second child in the r-th empty slot; children
 // without importance are dropped. `slots` (m) receives the cut, -1 for unused slots.
 void split_cut(const TrtLightTree& t, const double* p, const double* n, double threshold, int m, int64_t* slots,
-               std::vector<double>& err, std::vector<int>& order, std::vector<uint8_t>& open,
-               std::vector<int>& empties) {
+               CutScratch& w) {
+  std::vector<double>& err = w.err;
+  std::vector<int>&order = w.order, &empties = w.empties;
+  std::vector<uint8_t>& open = w.open;
   for (int j = 0; j < m; ++j) slots[j] = -1;
   if (t.num_nodes == 0) return;
   slots[0] = (t.num_nodes == 1 && !(node_importance(t, 0, p, n) > 0)) ? -1 : 0;
@@ -232,12 +237,8 @@ TRT_API void trt_lbvh_split_cut(const TrtLightTree* tree, int64_t count, const d
                                 double threshold, int m, int64_t* out_slots, int threads) {
   const TrtLightTree& t = *tree;
   lanes(count, threads, [&](int64_t a, int64_t b) {
-    std::vector<double> err(m);
-    std::vector<int> order(m), empties;
-    std::vector<uint8_t> open(m);
-    empties.reserve(m);
-    for (int64_t i = a; i < b; ++i)
-      split_cut(t, p + 3 * i, n + 3 * i, threshold, m, out_slots + i * m, err, order, open, empties);
+    CutScratch w(m);
+    for (int64_t i = a; i < b; ++i) split_cut(t, p + 3 * i, n + 3 * i, threshold, m, out_slots + i * m, w);
   });
 }
 
@@ -248,13 +249,10 @@ TRT_API void trt_lbvh_sample_split(const TrtLightTree* tree, int64_t count, cons
                                    int64_t* out_leaf, double* out_prob, int threads) {
   const TrtLightTree& t = *tree;
   lanes(count, threads, [&](int64_t a, int64_t b) {
-    std::vector<double> err(m);
-    std::vector<int> order(m), empties;
-    std::vector<uint8_t> open(m);
-    std::vector<int64_t> cut(m);
-    empties.reserve(m);
+    CutScratch w(m);
+    std::vector<int64_t>& cut = w.cut;
     for (int64_t i = a; i < b; ++i) {
-      split_cut(t, p + 3 * i, n + 3 * i, threshold, m, cut.data(), err, order, open, empties);
+      split_cut(t, p + 3 * i, n + 3 * i, threshold, m, cut.data(), w);
       for (int j = 0; j < m; ++j) {
         int64_t* leaf = out_leaf + i * m + j;
         double* prob = out_prob + i * m + j;
@@ -275,13 +273,10 @@ TRT_API void trt_lbvh_split_pmf(const TrtLightTree* tree, int64_t count, const i
                                 const double* n, double threshold, int m, double* out_prob, int threads) {
   const TrtLightTree& t = *tree;
   lanes(count, threads, [&](int64_t a, int64_t b) {
-    std::vector<double> err(m);
-    std::vector<int> order(m), empties;
-    std::vector<uint8_t> open(m);
-    std::vector<int64_t> cut(m);
-    empties.reserve(m);
+    CutScratch w(m);
+    std::vector<int64_t>& cut = w.cut;
     for (int64_t i = a; i < b; ++i) {
-      split_cut(t, p + 3 * i, n + 3 * i, threshold, m, cut.data(), err, order, open, empties);
+      split_cut(t, p + 3 * i, n + 3 * i, threshold, m, cut.data(), w);
       out_prob[i] = walk_up(t, node[i], p + 3 * i, n + 3 * i, cut.data(), m);
     }
   });

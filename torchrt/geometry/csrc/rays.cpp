@@ -32,7 +32,7 @@
 
 #include <pthread.h>
 
-#include "parallel.h"
+#include "shared.h"
 
 #if defined(__AVX__)
 #include <immintrin.h>
@@ -52,14 +52,7 @@ const float kG3 = static_cast<float>(gamma_d(3));
 const float kG5 = static_cast<float>(gamma_d(5));
 const float kFarScale = static_cast<float>(1.0 + 2.0 * gamma_d(3));
 
-// torch's sum over a dimension of 3 accumulates from +0 in index order.
-inline float sum3(float a, float b, float c) {
-  float s = 0.0f;
-  s += a;
-  s += b;
-  s += c;
-  return s;
-}
+using trt::sum3;  // shared.h: torch's order of a sum over 3 terms
 
 // ------------------------------------------------------------------------------------------------
 // Thread pool: persistent workers that sleep on a condition variable (no spinning, so torch's own

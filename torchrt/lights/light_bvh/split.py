@@ -239,25 +239,7 @@ def split_pmf(
         out[act] = native.split_pmf_tree(bvh, node[act], p[act], n[act], threshold, max_lights - (1 if n_inf else 0))
         return out
     cut = split_cut(bvh, p[act], n[act], threshold, max_lights - (1 if n_inf else 0))
-    node, prob = node[act], torch.ones(act.shape, dtype=F64, device=p.device)
-    pa, na = p[act], n[act]
-    done = torch.zeros(act.shape, dtype=torch.bool, device=p.device)  # reached a node of the cut
-    live = torch.arange(act.numel(), device=p.device)
-    while live.numel() > 0:
-        nd = node[live]
-        in_cut = (cut[live] == nd[:, None]).any(1)
-        done[live[in_cut]] = True
-        par = bvh.parent[nd]
-        step = ~in_cut & (par >= 0)
-        live, nd, par = live[step], nd[step], par[step]
-        if live.numel() == 0:
-            break
-        imp, c0 = bvh._child_importance(par, pa[live], na[live])
-        total = imp.sum(1)
-        mine = imp.gather(1, (nd - c0)[:, None]).squeeze(1)
-        prob[live] = prob[live] * torch.where(total > 0, mine / total.clamp(min=1e-300), 0.0)
-        node[live] = par
-    out[act] = torch.where(done, prob, 0.0)
+    out[act] = bvh._walk_up(node[act], p[act], n[act], cut)
     return out
 
 

@@ -271,23 +271,41 @@ class LightBVH:
         prob = finite.to(F64)
         if self.num_nodes == 1:
             prob = torch.where(finite & self._root_alive(p, n), prob, 0.0)
-        if native.usable(p):
-            act = (finite & (node > 0)).nonzero().flatten()
-            if act.numel():
-                prob[act] = prob[act] * native.leaf_pmf(self, node[act], p[act], n[act])
-            return torch.where(finite, prob * (1 - p_inf), out)
-        node = node.clone()
         act = (finite & (node > 0)).nonzero().flatten()
-        while act.numel() > 0:
-            nd = node[act]
+        if act.numel():
+            walk = native.leaf_pmf if native.usable(p) else LightBVH._walk_up
+            prob[act] = prob[act] * walk(self, node[act], p[act], n[act])
+        return torch.where(finite, prob * (1 - p_inf), out)
+
+    def _walk_up(
+        self, node: torch.Tensor, p: torch.Tensor, n: torch.Tensor, cut: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """Product of the child probabilities from each leaf ``node`` (A,) up to the root (the tree part of the pmf).
+
+        With ``cut`` (A, M), the walk of a lane stops at the first node found in its row of the cut, and a lane
+        that reaches the root without meeting one gets 0 (:func:`.split.split_pmf`).
+        """
+        node = node.clone()
+        prob = torch.ones(node.shape, dtype=F64, device=node.device)
+        met = torch.zeros(node.shape, dtype=torch.bool, device=node.device)
+        live = torch.arange(node.numel(), device=node.device)
+        while live.numel() > 0:
+            nd = node[live]
             par = self.parent[nd]
-            imp, c0 = self._child_importance(par, p[act], n[act])
+            step = par >= 0
+            if cut is not None:
+                in_cut = (cut[live] == nd[:, None]).any(1)
+                met[live[in_cut]] = True
+                step = step & ~in_cut
+            live, nd, par = live[step], nd[step], par[step]
+            if live.numel() == 0:
+                break
+            imp, c0 = self._child_importance(par, p[live], n[live])
             total = imp.sum(1)
             mine = imp.gather(1, (nd - c0)[:, None]).squeeze(1)
-            prob[act] = prob[act] * torch.where(total > 0, mine / total.clamp(min=1e-300), 0.0)
-            node[act] = par
-            act = act[par > 0]
-        return torch.where(finite, prob * (1 - p_inf), out)
+            prob[live] = prob[live] * torch.where(total > 0, mine / total.clamp(min=1e-300), 0.0)
+            node[live] = par
+        return prob if cut is None else torch.where(met, prob, 0.0)
 
     def node_probabilities(self, p: torch.Tensor, n: torch.Tensor | None) -> torch.Tensor:
         """(N,M) probability that a descent from the root (tree part only) passes through each node.

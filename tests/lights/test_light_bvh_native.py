@@ -15,7 +15,9 @@ from torchrt.sampling.hashing import hash_uniform
 
 F64 = torch.float64
 
-pytestmark = pytest.mark.skipif(not lbvh_native.usable(torch.zeros(1)), reason="the native kernel is not built")
+pytestmark = pytest.mark.skipif(
+    not lbvh_native.usable(torch.zeros(1)), reason="no C++ compiler: the tensor code is all there is"
+)
 
 
 def _u(n: int, seed: int, dim: int = 0) -> torch.Tensor:

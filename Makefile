@@ -10,8 +10,8 @@ STAMP := $(VENV)/.setup-stamp
 # Where pip would pull the CUDA build instead: make setup TORCH_INDEX=https://download.pytorch.org/whl/cpu
 # The editable install also compiles the native kernels (setup.py, about 4 s).
 TORCH_INDEX ?=
-$(STAMP): pyproject.toml setup.py torchrt/geometry/csrc/rays.cpp torchrt/geometry/csrc/flags.py \
-		denoise/csrc/filters.cpp denoise/csrc/flags.py
+NATIVE_SOURCES := $(wildcard torchrt/*/csrc/* torchrt/native/sources.py torchrt/native/build.py denoise/csrc/*)
+$(STAMP): pyproject.toml setup.py $(NATIVE_SOURCES)
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet torch==2.13.0 $(if $(TORCH_INDEX),--index-url $(TORCH_INDEX))

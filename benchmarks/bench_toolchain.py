@@ -2,7 +2,7 @@
 
 Measured on the bunny's bounce-in rays (every ray hits), closest hit, one thread and all threads:
 
-* the C++ kernel as torchrt ships it (BVH8, ``torchrt.geometry.native``), and its compile time;
+* the C++ kernel as torchrt ships it (BVH8, ``torchrt.geometry.native`` in ``torchrt.native``'s library), and that library's compile time;
 * a Numba port of the binary traversal with the same watertight test (float64 edge functions),
   ``@njit(parallel=True, fastmath=False)``: its first-call compile time, its throughput, and
   whether its results equal the C++ kernel's;
@@ -25,15 +25,14 @@ import numpy as np
 import torch
 from bench_rays import camera_for, load_meshes, machine, make_rays, time_best, write_section
 
-from torchrt import Scene
-from torchrt.geometry import native
+from torchrt import Scene, native
+from torchrt.native import build
 
 
 def cpp_compile_seconds() -> float:
     with tempfile.TemporaryDirectory() as tmp:
-        want = native.source_hash()
         t0 = time.perf_counter()
-        err = native.compile_library(Path(tmp) / "rays.so", want)
+        err = build.compile_library(native.spec(), Path(tmp) / "kernels.so")
         if err:
             raise RuntimeError(err)
         return time.perf_counter() - t0

@@ -6,26 +6,26 @@ the reference; on CPU float32 tensors the same computations run here in one pass
 (relative error about 2e-7), so results agree with the tensor path to about 1e-5 relative, not
 bit for bit; ``tests/denoise/test_native_kernels.py`` holds them to that.
 
-Loading mirrors the ray kernel's (:mod:`torchrt.geometry.native`): the library ``make setup``
-built next to this file (``setup.py``), else a one-time build with the system C++ compiler into
-``~/.cache/torchrt/native`` (about 1 s), else None and the tensor path. ``DENOISE_NATIVE=0``
-turns the kernels off.
+Loading follows torchrt's own native library (:mod:`torchrt.native.build` names, hashes and
+checks both against the CPU): the library ``make setup`` built next to this file (``setup.py``),
+when its build record matches the source and this CPU has the extensions it was built for; else a
+one-time build with the system C++ compiler into ``~/.cache/torchrt/native`` (about 1 s); else None
+and the tensor path. ``DENOISE_NATIVE=0`` turns the kernels off.
 """
 
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import importlib.machinery
 import os
-import shutil
-import subprocess
-import tempfile
+import threading
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
 import torch
+
+from torchrt.native import build
 
 __all__ = [
     "available", "edge_aware_native", "enabled", "guides_native", "library", "luminance_terms_native",
@@ -33,98 +33,72 @@ __all__ = [
 ]  # fmt: skip
 
 _HERE = Path(__file__).resolve().parent
-_FLAGS: dict[str, object] = {}
-exec((_HERE / "csrc" / "flags.py").read_text(), _FLAGS)  # constants only (the file has no imports)
-SOURCE = _HERE / "csrc" / str(_FLAGS["SOURCE"])
-COMPILE_ARGS: list[str] = list(_FLAGS["COMPILE_ARGS"])  # type: ignore[call-overload]
-NATIVE_ARCH_ARGS: list[str] = list(_FLAGS["NATIVE_ARCH_ARGS"])  # type: ignore[call-overload]
-FALLBACK_ARCH_ARGS: list[str] = list(_FLAGS.get("FALLBACK_ARCH_ARGS", []))  # type: ignore[call-overload]
-LINK_ARGS: list[str] = list(_FLAGS["LINK_ARGS"])  # type: ignore[call-overload]
-_ABI_VERSION = 1
+_ABI_VERSION = 2
 _P, _I, _F = ctypes.c_void_p, ctypes.c_int, ctypes.c_float
 
 
-def source_hash() -> str:
-    """SHA-256 (16 hex digits) of the kernel source and its flags: the identity of a build."""
-    h = hashlib.sha256(SOURCE.read_bytes())
-    h.update(repr([COMPILE_ARGS, NATIVE_ARCH_ARGS, LINK_ARGS]).encode())
-    return h.hexdigest()[:16]
+def spec() -> build.LibrarySpec:
+    """The filters library's :class:`~torchrt.native.build.LibrarySpec` (``csrc/flags.py``)."""
+    return build.load_spec(_HERE / "csrc" / "flags.py")
 
 
 class _State:
     lib: ctypes.CDLL | None = None
     tried = False
     error: str | None = None
+    lock = threading.Lock()
 
 
-def _open(path: Path, want: str) -> ctypes.CDLL | str:
+def _open(path: Path) -> ctypes.CDLL | str:
     try:
         lib = ctypes.CDLL(str(path))
         lib.dn_version.restype = ctypes.c_int
         lib.dn_source_hash.restype = ctypes.c_char_p
-        lib.dn_edge_aware.restype = None
+        lib.dn_last_error.restype = ctypes.c_char_p
+        lib.dn_edge_aware.restype = ctypes.c_int
         lib.dn_edge_aware.argtypes = [_P, _I, _P, _P, _P, _P, _P, _P, _P, _P, _P, _P, _P, _P, _I, _F, _I, _F, _F,
                                       _I, _I, _I, _P, _P, _I]  # fmt: skip
-        lib.dn_luminance_terms.restype = None
+        lib.dn_luminance_terms.restype = ctypes.c_int
         lib.dn_luminance_terms.argtypes = [_P, _P, _I, _I, _I, _F, _F, _P, _P, _I]
-        lib.dn_guides.restype = None
+        lib.dn_guides.restype = ctypes.c_int
         lib.dn_guides.argtypes = [_P, _P, _I, _I, _I, _F, _P, _P, _P, _P, _P, _I]
-        lib.dn_reproject.restype = None
+        lib.dn_reproject.restype = ctypes.c_int
         lib.dn_reproject.argtypes = [_P, _I, _P, _P, _P, _P, _P, _P, _P, _P, _I, _I, _I, _F, _F, _F, _P, _P, _P, _I]
     except (OSError, AttributeError) as exc:
         return f"{path}: {exc}"
-    if lib.dn_version() != _ABI_VERSION or lib.dn_source_hash().decode() != want:
+    if lib.dn_version() != _ABI_VERSION or lib.dn_source_hash().decode() != build.recorded_hash(path):
         return f"{path}: built from another source"
     return lib
-
-
-def _compile(out: Path, want: str) -> str | None:
-    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++") or shutil.which("clang++")
-    if cxx is None:
-        return "no C++ compiler found (set CXX, or install g++)"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    errors = []
-    for arch in (NATIVE_ARCH_ARGS, FALLBACK_ARCH_ARGS, []):
-        with tempfile.NamedTemporaryFile(dir=out.parent, suffix=".so", delete=False) as tmp:
-            tmp_path = Path(tmp.name)
-        cmd = [cxx, *COMPILE_ARGS, *arch, "-fPIC", "-shared", f'-DDN_SOURCE_HASH="{want}"', str(SOURCE),
-               "-o", str(tmp_path), *LINK_ARGS]  # fmt: skip
-        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if proc.returncode == 0:
-            tmp_path.replace(out)
-            return None
-        tmp_path.unlink(missing_ok=True)
-        errors.append(proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}")
-    return f"{cxx} failed: {'; '.join(errors)}"
 
 
 def library() -> ctypes.CDLL | None:
     """The loaded kernels (built once into the cache if needed), or None with one warning."""
     if _State.tried:
         return _State.lib
-    _State.tried = True
-    want = source_hash()
-    env = os.environ.get("TORCHRT_NATIVE_CACHE")
-    cached = (Path(env) if env else Path.home() / ".cache" / "torchrt" / "native") / f"filters-{want}.so"
-    reasons = []
-    for path in [*(_HERE / f"_filters{s}" for s in importlib.machinery.EXTENSION_SUFFIXES), cached]:
-        if path.exists():
-            got = _open(path, want)
-            if isinstance(got, ctypes.CDLL):
-                _State.lib = got
-                return got
-            reasons.append(got)
-    if os.environ.get("TORCHRT_NATIVE_BUILD", "1") != "0":
-        err = _compile(cached, want)
-        got = _open(cached, want) if err is None else err
+    with _State.lock:
+        if _State.tried:
+            return _State.lib
+        allow = os.environ.get("TORCHRT_NATIVE_BUILD", "1") != "0"
+        packaged = [_HERE / f"_filters{s}" for s in importlib.machinery.EXTENSION_SUFFIXES]
+        path, reasons = build.find_library(spec(), packaged, allow_build=allow)
+        got = _open(path) if path is not None else None
         if isinstance(got, ctypes.CDLL):
             _State.lib = got
-            return got
-        reasons.append(got)
-    _State.error = "; ".join(reasons) or "no library found"
-    warnings.warn(f"denoise: the native filter kernels are unavailable ({_State.error}); using tensor code",
-                  RuntimeWarning, stacklevel=2)  # fmt: skip
-    return None
+        else:
+            if isinstance(got, str):
+                reasons.append(got)
+            _State.error = "; ".join(reasons) or "no library found"
+            warnings.warn(f"denoise: the native filter kernels are unavailable ({_State.error}); using tensor code",
+                          RuntimeWarning, stacklevel=2)  # fmt: skip
+        _State.tried = True
+        return _State.lib
+
+
+def _call(fn: object, *args: object) -> None:
+    """Call a kernel; a non-zero status raises RuntimeError with the kernel's message."""
+    if fn(*args) != 0:  # type: ignore[operator]
+        lib = library()
+        raise RuntimeError(f"denoise native kernel: {lib.dn_last_error().decode() if lib else 'unavailable'}")
 
 
 def enabled() -> bool:
@@ -189,10 +163,9 @@ def edge_aware_native(
     tw = torch.tensor([t[2] for t in taps], dtype=torch.float32)
     out = torch.empty_like(vals)
     out_var = torch.empty_like(var) if var is not None else None
-    lib.dn_edge_aware(_ptr(vals), c, _ptr(var), _ptr(lm), _ptr(nil), _ptr(z), _ptr(g), _ptr(n), _ptr(lab), _ptr(eps),
-                      _ptr(act), _ptr(ty), _ptr(tx), _ptr(tw), len(taps), float(center), int(stride),
-                      float(depth_scale), float(sigma_n), b, h, w, _ptr(out), _ptr(out_var),
-                      torch.get_num_threads())  # fmt: skip
+    _call(lib.dn_edge_aware, _ptr(vals), c, _ptr(var), _ptr(lm), _ptr(nil), _ptr(z), _ptr(g), _ptr(n), _ptr(lab),
+          _ptr(eps), _ptr(act), _ptr(ty), _ptr(tx), _ptr(tw), len(taps), float(center), int(stride),
+          float(depth_scale), float(sigma_n), b, h, w, _ptr(out), _ptr(out_var), torch.get_num_threads())  # fmt: skip
     return out, out_var
 
 
@@ -221,9 +194,9 @@ def reproject_native(
     out = torch.empty_like(args[0])
     out_len = torch.empty_like(args[1])
     valid = torch.empty((b, 1, h, w), dtype=torch.uint8)
-    lib.dn_reproject(args[0].data_ptr(), c, *(_ptr(x) for x in args[1:]), *(_ptr(x) for x in ids), b, h, w,
-                     float(depth_threshold), float(normal_threshold), float(min_weight), out.data_ptr(),
-                     out_len.data_ptr(), valid.data_ptr(), torch.get_num_threads())  # fmt: skip
+    _call(lib.dn_reproject, args[0].data_ptr(), c, *(_ptr(x) for x in args[1:]), *(_ptr(x) for x in ids), b, h, w,
+          float(depth_threshold), float(normal_threshold), float(min_weight), out.data_ptr(), out_len.data_ptr(),
+          valid.data_ptr(), torch.get_num_threads())  # fmt: skip
     return out, valid.bool(), out_len
 
 
@@ -239,8 +212,8 @@ def luminance_terms_native(
     b, _, h, w = illumination.shape
     il, var = illumination.contiguous(), variance.contiguous()
     lum, nil = torch.empty_like(var), torch.empty_like(var)
-    lib.dn_luminance_terms(il.data_ptr(), var.data_ptr(), b, h, w, float(sigma_l), float(lum_eps), lum.data_ptr(),
-                           nil.data_ptr(), torch.get_num_threads())  # fmt: skip
+    _call(lib.dn_luminance_terms, il.data_ptr(), var.data_ptr(), b, h, w, float(sigma_l), float(lum_eps),
+          lum.data_ptr(), nil.data_ptr(), torch.get_num_threads())  # fmt: skip
     return lum, nil
 
 
@@ -254,6 +227,6 @@ def guides_native(
     z_in, n_in = depth.contiguous(), normal.contiguous()
     z, lab, eps = torch.empty_like(z_in), torch.empty_like(z_in), torch.empty_like(z_in)
     grad, n = torch.empty((b, 2, h, w)), torch.empty_like(n_in)
-    lib.dn_guides(z_in.data_ptr(), n_in.data_ptr(), b, h, w, float(depth_eps), z.data_ptr(), grad.data_ptr(),
-                  n.data_ptr(), lab.data_ptr(), eps.data_ptr(), torch.get_num_threads())  # fmt: skip
+    _call(lib.dn_guides, z_in.data_ptr(), n_in.data_ptr(), b, h, w, float(depth_eps), z.data_ptr(), grad.data_ptr(),
+          n.data_ptr(), lab.data_ptr(), eps.data_ptr(), torch.get_num_threads())  # fmt: skip
     return z, grad, n, lab, eps

@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: Layer of every torchrt package and top-level module (docs/architecture.md).
 LAYERS = {
-    "torchrt.channels": 0, "torchrt.checks": 0, "torchrt.keys": 0,
+    "torchrt.channels": 0, "torchrt.checks": 0, "torchrt.keys": 0, "torchrt.native": 0,
     "torchrt.io": 1, "torchrt.geometry": 1, "torchrt.sampling": 1,
     "torchrt.camera": 2,
     "torchrt.scene": 3,
@@ -28,7 +28,9 @@ LAYERS = {
     "torchrt.cli": 8, "torchrt.cli_outputs": 7, "torchrt.__main__": 9, "torchrt": 8,
 }  # fmt: skip
 #: What ``denoise`` may import of torchrt: the contract and the public API.
-DENOISE_MAY_IMPORT = {"torchrt", "torchrt.channels", "torchrt.io", "torchrt.execution", "torchrt.study"}
+DENOISE_MAY_IMPORT = {
+    "torchrt", "torchrt.channels", "torchrt.io", "torchrt.execution", "torchrt.study", "torchrt.native",
+}  # fmt: skip
 
 
 def _module_name(path: Path) -> str:

@@ -11,7 +11,11 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
+#include <exception>
 #include <functional>
+#include <stdexcept>
+#include <string>
+#include <system_error>
 #include <thread>
 #include <vector>
 #if defined(__SSE__)
@@ -20,7 +24,33 @@
 
 #define DN_API extern "C" __attribute__((visibility("default")))
 
+// Every exported function returns 0, or -1 with its message kept per thread (dn_last_error): no C++
+// exception crosses the C ABI, where it would end the Python process.
+#define DN_GUARD(...)                            \
+  try {                                           \
+    __VA_ARGS__;                                  \
+    return 0;                                     \
+  } catch (const std::exception& dn_exc__) {      \
+    t_error = dn_exc__.what();                    \
+    return -1;                                    \
+  } catch (...) {                                 \
+    t_error = "unknown C++ exception";            \
+    return -1;                                    \
+  }
+
 namespace {
+
+thread_local std::string t_error;
+
+// Throws std::invalid_argument naming `what` unless `ok` (the last line behind the Python checks).
+inline void require(bool ok, const char* what) {
+  if (!ok) throw std::invalid_argument(what);
+}
+
+// Image sizes whose pixel indices fit the int32 arithmetic of the gathers: B, H, W >= 0 and H * W < 2^31.
+inline void require_image(int B, int H, int W, const char* what) {
+  require(B >= 0 && H >= 0 && W >= 0 && static_cast<int64_t>(H) * W < (int64_t(1) << 31), what);
+}
 
 constexpr float kExpMin = -80.0f;  // denoise.guides.EXP_MIN
 constexpr int64_t kTile = 256;     // pixels per column tile
@@ -72,21 +102,41 @@ inline float fast_log(float x) {
   return 2.0f * s * p + static_cast<float>(e) * 0.69314718055994531f;
 }
 
-// Runs fn(row) for rows [0, rows) on up to `threads` threads (the calling one included).
+// Runs fn(row) for rows [0, rows) on up to `threads` threads (the calling one included). A thread
+// that cannot be started leaves its rows to the caller; an exception on any thread is rethrown here.
 void parallel_rows(int64_t rows, int threads, const std::function<void(int64_t, int64_t)>& fn) {
   threads = static_cast<int>(std::max<int64_t>(1, std::min<int64_t>(threads, rows)));
   if (threads == 1) {
     fn(0, rows);
     return;
   }
-  std::vector<std::thread> pool;
   const int64_t chunk = (rows + threads - 1) / threads;
+  std::vector<std::exception_ptr> errors(static_cast<size_t>(threads));
+  std::vector<std::thread> pool;
+  std::vector<std::pair<int64_t, int64_t>> inline_rows{{0, std::min(rows, chunk)}};
   for (int t = 1; t < threads; ++t) {
     const int64_t r0 = t * chunk, r1 = std::min(rows, r0 + chunk);
-    if (r0 < r1) pool.emplace_back([&fn, r0, r1] { fn(r0, r1); });
+    if (r0 >= r1) continue;
+    try {
+      pool.emplace_back([&fn, &errors, t, r0, r1] {
+        try {
+          fn(r0, r1);
+        } catch (...) {
+          errors[static_cast<size_t>(t)] = std::current_exception();
+        }
+      });
+    } catch (const std::system_error&) {
+      inline_rows.emplace_back(r0, r1);
+    }
   }
-  fn(0, std::min(rows, chunk));
+  try {
+    for (const auto& [r0, r1] : inline_rows) fn(r0, r1);
+  } catch (...) {
+    errors[0] = std::current_exception();
+  }
   for (auto& th : pool) th.join();
+  for (const auto& e : errors)
+    if (e) std::rethrow_exception(e);
 }
 
 struct EdgeArgs {
@@ -262,7 +312,10 @@ void edge_aware_rows(const EdgeArgs& a, int64_t row0, int64_t row1) {
 
 }  // namespace
 
-DN_API int dn_version() { return 1; }
+DN_API int dn_version() { return 2; }
+
+// The message of the calling thread's last failed call ("" when none failed).
+DN_API const char* dn_last_error() { return t_error.c_str(); }
 
 DN_API const char* dn_source_hash() {
 #ifdef DN_SOURCE_HASH
@@ -273,172 +326,187 @@ DN_API const char* dn_source_hash() {
 }
 
 // The weighted average of denoise.guides.edge_aware_average over all B * H rows.
-DN_API void dn_edge_aware(const float* values, int channels, const float* variance, const float* lum,
+DN_API int dn_edge_aware(const float* values, int channels, const float* variance, const float* lum,
                    const float* neg_inv_l, const float* depth, const float* gradient, const float* normal,
                    const float* label, const float* depth_eps, const uint8_t* active, const int32_t* tap_y,
                    const int32_t* tap_x, const float* tap_w, int taps, float center, int stride,
                    float depth_scale, float sigma_n, int B, int H, int W, float* out, float* out_var,
                    int threads) {
-  const EdgeArgs a{values, channels, variance, lum,    neg_inv_l, depth,   gradient,    normal,
-                   label,  depth_eps, active,  tap_y,  tap_x,     tap_w,   taps,        center,
-                   stride, depth_scale, sigma_n, B,    H,         W,       out,         out_var};
-  parallel_rows(static_cast<int64_t>(B) * H, threads,
-                [&a](int64_t r0, int64_t r1) { edge_aware_rows(a, r0, r1); });
+  DN_GUARD({
+    require_image(B, H, W, "dn_edge_aware: image too large");
+    require(channels >= 1 && taps >= 0 && stride >= 1, "dn_edge_aware: bad channels, taps or stride");
+    const EdgeArgs a{values, channels, variance, lum,    neg_inv_l, depth,   gradient,    normal,
+                     label,  depth_eps, active,  tap_y,  tap_x,     tap_w,   taps,        center,
+                     stride, depth_scale, sigma_n, B,    H,         W,       out,         out_var};
+    parallel_rows(static_cast<int64_t>(B) * H, threads,
+                  [&a](int64_t r0, int64_t r1) { edge_aware_rows(a, r0, r1); });
+  })
 }
 
 // denoise.filters._luminance_terms for 3-channel images: the luminance and
 // -1 / (sigma_l sqrt(g3x3(Var)) + eps_l), g3x3 the binomial 1-2-1 blur with clamped borders.
-DN_API void dn_luminance_terms(const float* illum, const float* variance, int B, int H, int W, float sigma_l,
+DN_API int dn_luminance_terms(const float* illum, const float* variance, int B, int H, int W, float sigma_l,
                                float lum_eps, float* lum, float* neg_inv_l, int threads) {
-  const int64_t HW = static_cast<int64_t>(H) * W;
-  parallel_rows(static_cast<int64_t>(B) * H, threads, [&](int64_t r0, int64_t r1) {
-    for (int64_t br = r0; br < r1; ++br) {
-      const int64_t b = br / H, y = br % H;
-      const float* v = variance + b * HW;
-      const int64_t ys[3] = {std::max<int64_t>(y - 1, 0), y, std::min<int64_t>(y + 1, H - 1)};
-      const float wy[3] = {0.25f, 0.5f, 0.25f};
-      const float* c = illum + 3 * b * HW + y * W;
-      for (int64_t x = 0; x < W; ++x) {
-        lum[b * HW + y * W + x] = 0.2126f * c[x] + 0.7152f * c[x + HW] + 0.0722f * c[x + 2 * HW];
-        const int64_t xs[3] = {std::max<int64_t>(x - 1, 0), x, std::min<int64_t>(x + 1, W - 1)};
-        float g = 0.0f;
-        for (int i = 0; i < 3; ++i)
-          for (int j = 0; j < 3; ++j) g += wy[i] * wy[j] * v[ys[i] * W + xs[j]];
-        neg_inv_l[b * HW + y * W + x] = -1.0f / (sigma_l * std::sqrt(g) + lum_eps);
+  DN_GUARD({
+    require_image(B, H, W, "dn_luminance_terms: image too large");
+    const int64_t HW = static_cast<int64_t>(H) * W;
+    parallel_rows(static_cast<int64_t>(B) * H, threads, [&](int64_t r0, int64_t r1) {
+      for (int64_t br = r0; br < r1; ++br) {
+        const int64_t b = br / H, y = br % H;
+        const float* v = variance + b * HW;
+        const int64_t ys[3] = {std::max<int64_t>(y - 1, 0), y, std::min<int64_t>(y + 1, H - 1)};
+        const float wy[3] = {0.25f, 0.5f, 0.25f};
+        const float* c = illum + 3 * b * HW + y * W;
+        for (int64_t x = 0; x < W; ++x) {
+          lum[b * HW + y * W + x] = 0.2126f * c[x] + 0.7152f * c[x + HW] + 0.0722f * c[x + 2 * HW];
+          const int64_t xs[3] = {std::max<int64_t>(x - 1, 0), x, std::min<int64_t>(x + 1, W - 1)};
+          float g = 0.0f;
+          for (int i = 0; i < 3; ++i)
+            for (int j = 0; j < 3; ++j) g += wy[i] * wy[j] * v[ys[i] * W + xs[j]];
+          neg_inv_l[b * HW + y * W + x] = -1.0f / (sigma_l * std::sqrt(g) + lum_eps);
+        }
       }
-    }
-  });
+    });
+  })
 }
 
 // denoise.guides.make_guides without the slope table: depth (0 on background), the one-sided depth
 // gradient of smaller magnitude per axis, unit normals ((0, 0, 1) on background and zero normals),
 // the surface/background label and eps_z = max(depth_eps |z|, FLT_MIN).
-DN_API void dn_guides(const float* depth_in, const float* normal_in, int B, int H, int W, float depth_eps,
+DN_API int dn_guides(const float* depth_in, const float* normal_in, int B, int H, int W, float depth_eps,
                       float* depth, float* gradient, float* normal, float* label, float* eps, int threads) {
-  const int64_t HW = static_cast<int64_t>(H) * W;
-  auto bg_at = [&](int64_t i) { return !std::isfinite(depth_in[i]); };
-  parallel_rows(static_cast<int64_t>(B) * H, threads, [&](int64_t r0, int64_t r1) {
-    for (int64_t br = r0; br < r1; ++br) {
-      const int64_t b = br / H, y = br % H;
-      for (int64_t x = 0; x < W; ++x) {
-        const int64_t p = b * HW + y * W + x;
-        const bool bg = bg_at(p);
-        const float z = bg ? 0.0f : depth_in[p];
-        depth[p] = z;
-        label[p] = bg ? 2.0f : 1.0f;
-        eps[p] = std::max(depth_eps * std::fabs(z), 1.17549435e-38f);
-        const float* n = normal_in + 3 * b * HW + y * W + x;
-        const float len = std::sqrt(n[0] * n[0] + n[HW] * n[HW] + n[2 * HW] * n[2 * HW]);
-        float* o = normal + 3 * b * HW + y * W + x;
-        const bool up = bg || len < 1e-12f;
-        const float inv = 1.0f / std::max(len, 1e-12f);
-        o[0] = up ? 0.0f : n[0] * inv;
-        o[HW] = up ? 0.0f : n[HW] * inv;
-        o[2 * HW] = up ? 1.0f : n[2 * HW] * inv;
-        for (int axis = 0; axis < 2; ++axis) {
-          const int64_t step = axis == 0 ? 1 : W;
-          const bool has_f = axis == 0 ? x + 1 < W : y + 1 < H;
-          const bool has_b = axis == 0 ? x > 0 : y > 0;
-          const bool ok_f = !bg && has_f && !bg_at(p + step);
-          const bool ok_b = !bg && has_b && !bg_at(p - step);
-          const float d_f = ok_f ? depth_in[p + step] - z : 0.0f;
-          const float d_b = ok_b ? z - depth_in[p - step] : 0.0f;
-          float g = 0.0f;
-          if (ok_f && ok_b) g = std::fabs(d_f) <= std::fabs(d_b) ? d_f : d_b;
-          else if (ok_f) g = d_f;
-          else if (ok_b) g = d_b;
-          gradient[2 * b * HW + axis * HW + y * W + x] = g;
+  DN_GUARD({
+    require_image(B, H, W, "dn_guides: image too large");
+    const int64_t HW = static_cast<int64_t>(H) * W;
+    auto bg_at = [&](int64_t i) { return !std::isfinite(depth_in[i]); };
+    parallel_rows(static_cast<int64_t>(B) * H, threads, [&](int64_t r0, int64_t r1) {
+      for (int64_t br = r0; br < r1; ++br) {
+        const int64_t b = br / H, y = br % H;
+        for (int64_t x = 0; x < W; ++x) {
+          const int64_t p = b * HW + y * W + x;
+          const bool bg = bg_at(p);
+          const float z = bg ? 0.0f : depth_in[p];
+          depth[p] = z;
+          label[p] = bg ? 2.0f : 1.0f;
+          eps[p] = std::max(depth_eps * std::fabs(z), 1.17549435e-38f);
+          const float* n = normal_in + 3 * b * HW + y * W + x;
+          const float len = std::sqrt(n[0] * n[0] + n[HW] * n[HW] + n[2 * HW] * n[2 * HW]);
+          float* o = normal + 3 * b * HW + y * W + x;
+          const bool up = bg || len < 1e-12f;
+          const float inv = 1.0f / std::max(len, 1e-12f);
+          o[0] = up ? 0.0f : n[0] * inv;
+          o[HW] = up ? 0.0f : n[HW] * inv;
+          o[2 * HW] = up ? 1.0f : n[2 * HW] * inv;
+          for (int axis = 0; axis < 2; ++axis) {
+            const int64_t step = axis == 0 ? 1 : W;
+            const bool has_f = axis == 0 ? x + 1 < W : y + 1 < H;
+            const bool has_b = axis == 0 ? x > 0 : y > 0;
+            const bool ok_f = !bg && has_f && !bg_at(p + step);
+            const bool ok_b = !bg && has_b && !bg_at(p - step);
+            const float d_f = ok_f ? depth_in[p + step] - z : 0.0f;
+            const float d_b = ok_b ? z - depth_in[p - step] : 0.0f;
+            float g = 0.0f;
+            if (ok_f && ok_b) g = std::fabs(d_f) <= std::fabs(d_b) ? d_f : d_b;
+            else if (ok_f) g = d_f;
+            else if (ok_b) g = d_b;
+            gradient[2 * b * HW + axis * HW + y * W + x] = g;
+          }
         }
       }
-    }
-  });
+    });
+  })
 }
 
 // denoise.reprojection.reproject: the four bilinear taps of every pixel read back along the motion
 // vectors, each tested for depth, normal, background and mesh-id consistency; the C history
 // channels and the history length averaged over the consistent taps. Row by row, tap by tap, in
 // loops over the row that vectorize (with gathers for the previous frame's values).
-DN_API void dn_reproject(const float* history, int channels, const float* history_len, const float* motion,
+DN_API int dn_reproject(const float* history, int channels, const float* history_len, const float* motion,
                          const float* depth, const float* normal, const float* prev_depth, const float* prev_normal,
                          const float* mesh_id, const float* prev_mesh_id, int B, int H, int W,
                          float depth_threshold, float normal_threshold, float min_weight, float* out,
                          float* out_len, uint8_t* valid, int threads) {
-  const int64_t HW = static_cast<int64_t>(H) * W;
-  const int C = channels;
-  const bool use_ids = mesh_id != nullptr && prev_mesh_id != nullptr;
-  parallel_rows(static_cast<int64_t>(B) * H, threads, [&](int64_t r0, int64_t r1) {
-    std::vector<float> z(W), n0(W), n1(W), n2(W), ax(W), ay(W), wsum(W), acc(static_cast<size_t>(C + 1) * W);
-    std::vector<float> wk(4 * static_cast<size_t>(W));
-    std::vector<int32_t> x0(W), y0(W), qi(4 * static_cast<size_t>(W));
-    std::vector<uint8_t> bg(W);
-    for (int64_t br = r0; br < r1; ++br) {
-      const int64_t b = br / H, y = br % H;
-      const int64_t row = b * HW + y * W;
-      const float* mx = motion + 2 * b * HW + y * W;
-      const float* my = mx + HW;
-      const float* nr = normal + 3 * b * HW + y * W;
-      const float* pz = prev_depth + b * HW;
-      const float* pn = prev_normal + 3 * b * HW;
-      const float* pid = use_ids ? prev_mesh_id + b * HW : nullptr;
-      for (int64_t x = 0; x < W; ++x) {
-        const float zc = depth[row + x];
-        const bool is_bg = std::isinf(zc) && zc > 0;
-        bg[x] = is_bg;
-        z[x] = is_bg ? 0.0f : zc;
-        const float a0 = nr[x], a1 = nr[x + HW], a2 = nr[x + 2 * HW];
-        const float inv = 1.0f / std::max(std::sqrt(a0 * a0 + a1 * a1 + a2 * a2), 1e-12f);
-        n0[x] = a0 * inv, n1[x] = a1 * inv, n2[x] = a2 * inv;
-        // the continuous previous position in units where pixel centres are integers
-        const float px = static_cast<float>(x) + 0.5f + mx[x] - 0.5f;
-        const float py = static_cast<float>(y) + 0.5f + my[x] - 0.5f;
-        const float fx = std::floor(px), fy = std::floor(py);
-        ax[x] = px - fx, ay[x] = py - fy;
-        x0[x] = static_cast<int32_t>(std::max(std::min(fx, 1e9f), -1e9f));
-        y0[x] = static_cast<int32_t>(std::max(std::min(fy, 1e9f), -1e9f));
-        wsum[x] = 0.0f;
-      }
-      for (int k = 0; k < 4; ++k) {
-        const int32_t ox = k & 1, oy = k >> 1;
-        float* w = wk.data() + k * W;
-        int32_t* q = qi.data() + k * W;
+  DN_GUARD({
+    require_image(B, H, W, "dn_reproject: image too large");
+    require(channels >= 1, "dn_reproject: channels must be >= 1");
+    const int64_t HW = static_cast<int64_t>(H) * W;
+    const int C = channels;
+    const bool use_ids = mesh_id != nullptr && prev_mesh_id != nullptr;
+    parallel_rows(static_cast<int64_t>(B) * H, threads, [&](int64_t r0, int64_t r1) {
+      std::vector<float> z(W), n0(W), n1(W), n2(W), ax(W), ay(W), wsum(W), acc(static_cast<size_t>(C + 1) * W);
+      std::vector<float> wk(4 * static_cast<size_t>(W));
+      std::vector<int32_t> x0(W), y0(W), qi(4 * static_cast<size_t>(W));
+      std::vector<uint8_t> bg(W);
+      for (int64_t br = r0; br < r1; ++br) {
+        const int64_t b = br / H, y = br % H;
+        const int64_t row = b * HW + y * W;
+        const float* mx = motion + 2 * b * HW + y * W;
+        const float* my = mx + HW;
+        const float* nr = normal + 3 * b * HW + y * W;
+        const float* pz = prev_depth + b * HW;
+        const float* pn = prev_normal + 3 * b * HW;
+        const float* pid = use_ids ? prev_mesh_id + b * HW : nullptr;
         for (int64_t x = 0; x < W; ++x) {
-          const int32_t qx = x0[x] + ox, qy = y0[x] + oy;
-          const bool inside = qx >= 0 && qx < W && qy >= 0 && qy < H;
-          const int32_t i = inside ? qy * W + qx : 0;
-          q[x] = i;
-          const float zq = pz[i];
-          const bool bgq = std::isinf(zq) && zq > 0;
-          const float m0 = pn[i], m1 = pn[i + HW], m2 = pn[i + 2 * HW];
-          const float inv = 1.0f / std::max(std::sqrt(m0 * m0 + m1 * m1 + m2 * m2), 1e-12f);
-          const float dot = (n0[x] * m0 + n1[x] * m1 + n2[x] * m2) * inv;
-          const float rel = std::fabs(z[x] - (bgq ? 0.0f : zq)) / std::max(std::fabs(z[x]), 1.17549435e-38f);
-          const bool surface_ok = rel < depth_threshold && dot > normal_threshold;
-          bool ok = inside && ((bg[x] || bgq) ? (bg[x] && bgq) : surface_ok);
-          if (use_ids) ok = ok && mesh_id[row + x] == pid[i];
-          const float wt = (ox ? ax[x] : 1.0f - ax[x]) * (oy ? ay[x] : 1.0f - ay[x]);
-          w[x] = ok ? wt : 0.0f;
-          wsum[x] += w[x];
+          const float zc = depth[row + x];
+          const bool is_bg = std::isinf(zc) && zc > 0;
+          bg[x] = is_bg;
+          z[x] = is_bg ? 0.0f : zc;
+          const float a0 = nr[x], a1 = nr[x + HW], a2 = nr[x + 2 * HW];
+          const float inv = 1.0f / std::max(std::sqrt(a0 * a0 + a1 * a1 + a2 * a2), 1e-12f);
+          n0[x] = a0 * inv, n1[x] = a1 * inv, n2[x] = a2 * inv;
+          // the continuous previous position in units where pixel centres are integers
+          const float px = static_cast<float>(x) + 0.5f + mx[x] - 0.5f;
+          const float py = static_cast<float>(y) + 0.5f + my[x] - 0.5f;
+          const float fx = std::floor(px), fy = std::floor(py);
+          ax[x] = px - fx, ay[x] = py - fy;
+          // a NaN or infinite motion vector lands outside the image (the cast of NaN is undefined)
+          x0[x] = static_cast<int32_t>(fx == fx ? std::max(std::min(fx, 1e9f), -1e9f) : -1e9f);
+          y0[x] = static_cast<int32_t>(fy == fy ? std::max(std::min(fy, 1e9f), -1e9f) : -1e9f);
+          wsum[x] = 0.0f;
         }
-      }
-      for (int c = 0; c <= C; ++c) {
-        const float* src = c < C ? history + (static_cast<int64_t>(C) * b + c) * HW : history_len + b * HW;
-        float* dst = acc.data() + c * W;
-        for (int64_t x = 0; x < W; ++x) dst[x] = 0.0f;
         for (int k = 0; k < 4; ++k) {
-          const float* w = wk.data() + k * W;
-          const int32_t* q = qi.data() + k * W;
-          for (int64_t x = 0; x < W; ++x) dst[x] += src[q[x]] * w[x];
+          const int32_t ox = k & 1, oy = k >> 1;
+          float* w = wk.data() + k * W;
+          int32_t* q = qi.data() + k * W;
+          for (int64_t x = 0; x < W; ++x) {
+            const int32_t qx = x0[x] + ox, qy = y0[x] + oy;
+            const bool inside = qx >= 0 && qx < W && qy >= 0 && qy < H;
+            const int32_t i = inside ? qy * W + qx : 0;
+            q[x] = i;
+            const float zq = pz[i];
+            const bool bgq = std::isinf(zq) && zq > 0;
+            const float m0 = pn[i], m1 = pn[i + HW], m2 = pn[i + 2 * HW];
+            const float inv = 1.0f / std::max(std::sqrt(m0 * m0 + m1 * m1 + m2 * m2), 1e-12f);
+            const float dot = (n0[x] * m0 + n1[x] * m1 + n2[x] * m2) * inv;
+            const float rel = std::fabs(z[x] - (bgq ? 0.0f : zq)) / std::max(std::fabs(z[x]), 1.17549435e-38f);
+            const bool surface_ok = rel < depth_threshold && dot > normal_threshold;
+            bool ok = inside && ((bg[x] || bgq) ? (bg[x] && bgq) : surface_ok);
+            if (use_ids) ok = ok && mesh_id[row + x] == pid[i];
+            const float wt = (ox ? ax[x] : 1.0f - ax[x]) * (oy ? ay[x] : 1.0f - ay[x]);
+            w[x] = ok ? wt : 0.0f;
+            wsum[x] += w[x];
+          }
+        }
+        for (int c = 0; c <= C; ++c) {
+          const float* src = c < C ? history + (static_cast<int64_t>(C) * b + c) * HW : history_len + b * HW;
+          float* dst = acc.data() + c * W;
+          for (int64_t x = 0; x < W; ++x) dst[x] = 0.0f;
+          for (int k = 0; k < 4; ++k) {
+            const float* w = wk.data() + k * W;
+            const int32_t* q = qi.data() + k * W;
+            for (int64_t x = 0; x < W; ++x) dst[x] += src[q[x]] * w[x];
+          }
+        }
+        for (int64_t x = 0; x < W; ++x) valid[row + x] = wsum[x] > min_weight ? 1 : 0;
+        for (int c = 0; c <= C; ++c) {
+          float* dst = c < C ? out + (static_cast<int64_t>(C) * b + c) * HW + y * W : out_len + row;
+          const float* src = acc.data() + c * W;
+          for (int64_t x = 0; x < W; ++x) {
+            const bool v = wsum[x] > min_weight;
+            dst[x] = v ? src[x] / std::max(wsum[x], min_weight) : 0.0f;
+          }
         }
       }
-      for (int64_t x = 0; x < W; ++x) valid[row + x] = wsum[x] > min_weight ? 1 : 0;
-      for (int c = 0; c <= C; ++c) {
-        float* dst = c < C ? out + (static_cast<int64_t>(C) * b + c) * HW + y * W : out_len + row;
-        const float* src = acc.data() + c * W;
-        for (int64_t x = 0; x < W; ++x) {
-          const bool v = wsum[x] > min_weight;
-          dst[x] = v ? src[x] / std::max(wsum[x], min_weight) : 0.0f;
-        }
-      }
-    }
-  });
+    });
+  })
 }

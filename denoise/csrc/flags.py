@@ -1,14 +1,18 @@
-"""Compiler flags of the denoisers' native kernels, shared by setup.py and the run-time fallback build.
+"""The source and flags of the denoisers' native kernels (``denoise/_filters*.so``).
 
-No imports: setup.py executes this file in the build environment. ``-fno-trapping-math`` lets the
-compiler turn the tap loops' selects into vector blends (it changes no result here).
+Plain constants, no imports: ``setup.py`` and ``denoise.native`` read this file by path through
+:func:`torchrt.native.build.load_spec`. ``-fno-trapping-math`` lets the compiler turn the tap
+loops' selects into vector blends (it changes no result here).
 """
 
-SOURCE = "filters.cpp"
+NAME = "filters"
+ROOT = "."
+SOURCES = ["filters.cpp"]
+HEADERS: list[str] = []
+INCLUDE_DIRS: list[str] = []
 COMPILE_ARGS = ["-O3", "-std=c++17", "-fno-math-errno", "-fno-trapping-math", "-fvisibility=hidden"]
-#: Tried first and dropped when the compiler refuses it (then the portable code path is built).
-#: 512-bit vectors where the host has them: the tap loops run about 15% faster than with 256-bit ones.
-NATIVE_ARCH_ARGS = ["-march=native", "-mprefer-vector-width=512"]
-#: What is tried next, before the portable build (a compiler that knows -march=native but not the width).
-FALLBACK_ARCH_ARGS = ["-march=native"]
+#: Tried first, in order, then the portable build: 512-bit vectors where the host has them (the tap
+#: loops run about 15% faster than with 256-bit ones), then plain -march=native.
+NATIVE_ARGS = [["-march=native", "-mprefer-vector-width=512"], ["-march=native"]]
 LINK_ARGS = ["-lpthread"]
+HASH_MACRO = "DN_SOURCE_HASH"

@@ -297,7 +297,7 @@ def test_unloadable_kernel_warns_once_and_falls_back(tmp_path):
     code = textwrap.dedent(
         """
         import warnings, torch
-        from torchrt.geometry import native
+        from torchrt import native
         native._packaged = lambda: []
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
@@ -306,7 +306,7 @@ def test_unloadable_kernel_warns_once_and_falls_back(tmp_path):
             b = Scene(); b.add_sphere([0, 0, 0], 1.0)
             hits = a.trace(torch.tensor([[0.0, 0, -3]]), torch.tensor([[0.0, 0, 1]]))
             print(a.accel, b.accel, float(hits.t[0]))
-        print(sum("native ray kernel is unavailable" in str(w.message) for w in caught))
+        print(sum("native kernels are unavailable" in str(w.message) for w in caught))
         try:
             c = Scene(accel="native"); c.add_sphere([0, 0, 0], 1.0); c.build()
         except SceneError as exc:
@@ -318,18 +318,29 @@ def test_unloadable_kernel_warns_once_and_falls_back(tmp_path):
     assert out.split() == ["tensor", "tensor", "2.0", "1", "refused:", "True"]
 
 
-def test_runtime_build_into_the_cache_and_stale_libraries(tmp_path):
+def test_runtime_build_into_the_cache_and_stale_libraries(tmp_path, monkeypatch):
     """The fallback build makes a library that loads; one built from other source is refused."""
-    want = native.source_hash()
-    target = tmp_path / f"rays-{want}.so"
-    assert native.compile_library(target, want) is None
-    lib = native._open(target, want)
-    assert not isinstance(lib, str) and lib.trt_version() == native._ABI_VERSION
-    stale = native._open(target, "0" * 16)
-    assert isinstance(stale, str) and "built from another source" in stale
-    assert "cannot open" in native._open(tmp_path / "missing.so", want) or "No such file" in native._open(
-        tmp_path / "missing.so", want
-    )
+    from torchrt import native as lib_native
+    from torchrt.native import build
+
+    monkeypatch.setenv("TORCHRT_NATIVE_CACHE", str(tmp_path))
+    spec = lib_native.spec()
+    path, reasons = build.find_library(spec, [], allow_build=True)
+    assert path is not None and path.parent == tmp_path, reasons
+    assert build.recorded_hash(path) == build.source_hash(spec)
+    lib = lib_native._open(path)
+    assert not isinstance(lib, str) and lib.trt_version() == lib_native.ABI_VERSION
+    # found again in the cache, without a build
+    again, _ = build.find_library(spec, [], allow_build=False)
+    assert again == path
+    # a library whose build record names another source is refused
+    stale = tmp_path / "stale.so"
+    stale.write_bytes(path.read_bytes())
+    build.write_build_info(stale, "0" * 16, ["-march=native"])
+    found, why = build.find_library(spec, [stale], allow_build=False)
+    assert found == path and any("another source" in w for w in why)
+    missing = lib_native._open(tmp_path / "missing.so")
+    assert isinstance(missing, str)
 
 
 @pytest.mark.parametrize("width", [2, 4, 8])

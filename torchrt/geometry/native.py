@@ -1,7 +1,7 @@
 """Native ray queries on the CPU: the compiled kernel behind ``Scene.trace`` and ``Scene.occluded``.
 
-The kernel (``csrc/rays.cpp``, plain C++ with a C ABI, loaded through ctypes) does three things
-over the project's own tensors:
+The kernel (``csrc/rays.cpp``, plain C++ with a C ABI, part of the library :mod:`torchrt.native`
+loads) does three things over the project's own tensors:
 
 * :func:`build_bvh_native` builds the binary SAH tree of :func:`torchrt.geometry.bvh.build_bvh`
   node for node (same bins, same splits, same order), in a fraction of the time;
@@ -14,31 +14,24 @@ over the project's own tensors:
 Every rounding that decides a result is the tensor code's (same operations, same order, no fused
 multiply-add), and the traversal uses the order-free hit rule of :mod:`torchrt.geometry.traversal`,
 so the native and tensor paths return identical ``t``, primitive ids and barycentrics; the tests
-in ``tests/geometry/test_native.py`` hold them to that.
+in ``tests/geometry/test_native.py`` hold them to that. Every pointer the kernel receives comes
+from a tensor whose dtype, device, shape and contiguity were checked here first.
 
-Loading: the library that ``make setup`` (``pip install -e .``, see ``setup.py``) built next to
-this file; when it is missing or older than the source, a one-time build into
-``~/.cache/torchrt/native`` with the system C++ compiler (about 3 s); when neither works, one
-warning and ``None`` (callers then use the tensor traversal). ``torch.ops.torchrt.closest_hit``
+Loading, caching and the CPU checks are :mod:`torchrt.native`'s; ``torch.ops.torchrt.closest_hit``
 and ``torch.ops.torchrt.any_hit`` expose the kernel as custom operators for compiled graphs.
 """
 
 from __future__ import annotations
 
 import ctypes
-import hashlib
-import importlib.machinery
-import os
-import shutil
-import subprocess
-import tempfile
-import warnings
 from dataclasses import dataclass
-from pathlib import Path
 
 import torch
 
 from torchrt.geometry.bvh import BVH
+from torchrt.native import available as library_available
+from torchrt.native import call, function
+from torchrt.native import load_error as library_load_error
 
 __all__ = [
     "NativeAccel",
@@ -46,13 +39,9 @@ __all__ = [
     "available",
     "build_bvh_native",
     "collapse",
-    "library",
     "load_error",
 ]
 
-_HERE = Path(__file__).resolve().parent
-_CSRC = _HERE / "csrc"
-_ABI_VERSION = 5
 #: Node width of :class:`NativeAccel` (benchmarks/RESULTS.md: BVH8 beat BVH4 on every case).
 DEFAULT_WIDTH = 8
 #: Trees larger than this (about the L2 cache) interleave 8 rays per thread (benchmarks/RESULTS.md).
@@ -62,181 +51,31 @@ _NODE_BYTES = {2: 64, 4: 128, 8: 256}
 _P = ctypes.c_void_p
 _I64 = ctypes.c_int64
 _I32 = ctypes.c_int32
+_INT = ctypes.c_int
 
 
-def _flags() -> dict[str, object]:
-    scope: dict[str, object] = {}
-    exec((_CSRC / "flags.py").read_text(), scope)  # constants only (the file has no imports)
-    return scope
-
-
-def source_hash() -> str:
-    """SHA-256 (16 hex digits) of the kernel source and its flags: the identity of a build."""
-    flags = _flags()
-    h = hashlib.sha256()
-    for name in _source_files(flags):
-        h.update((_CSRC / name).read_bytes())
-    h.update(repr([flags["COMPILE_ARGS"], flags["NATIVE_ARCH_ARGS"], flags["LINK_ARGS"]]).encode())
-    return h.hexdigest()[:16]
-
-
-def _source_files(flags: dict[str, object]) -> list[str]:
-    """Sources and headers of the kernel, ``SOURCE`` first (setup.py's ``source_files``)."""
-    return [str(flags["SOURCE"]), *flags.get("EXTRA_SOURCES", []), *flags.get("HEADERS", [])]  # type: ignore[misc]
-
-
-class _State:
-    lib: ctypes.CDLL | None = None
-    tried = False
-    error: str | None = None
-    path: Path | None = None
-
-
-def _declare(lib: ctypes.CDLL) -> ctypes.CDLL:
-    lib.trt_version.restype = ctypes.c_int
-    lib.trt_source_hash.restype = ctypes.c_char_p
-    lib.trt_build_bvh.restype = _I64
-    lib.trt_build_bvh.argtypes = [_P, _P, _I64, ctypes.c_int, ctypes.c_int, ctypes.c_float, _P, _P, _P, _P, _P,
-                                  ctypes.c_int]  # fmt: skip
-    lib.trt_collapse.restype = _I64
-    lib.trt_collapse.argtypes = [_P, _P, _P, _I64, ctypes.c_int, _P, _P]
-    lib.trt_trace.restype = None
-    lib.trt_trace.argtypes = [_P, ctypes.c_int, _I32, _P, _P, _P, _P, ctypes.c_int, ctypes.c_int,
-                              _P, _P, _P, _I64, _P, _I64, _I64, ctypes.c_int, ctypes.c_int, ctypes.c_int,
-                              _P, _P, _P, _P, ctypes.c_int]  # fmt: skip
-    _declare_light_bvh(lib)
-    return lib
-
-
-def _declare_light_bvh(lib: ctypes.CDLL) -> None:
-    """The light BVH queries of ``csrc/light_bvh.cpp`` (wrapped by :mod:`torchrt.lights.light_bvh.native`)."""
-    f64, c_int = ctypes.c_double, ctypes.c_int
-    lib.trt_lbvh_descend.restype = None
-    lib.trt_lbvh_descend.argtypes = [_P, _I64, _P, _P, _P, _P, _P, _P, c_int]
-    lib.trt_lbvh_pmf.restype = None
-    lib.trt_lbvh_pmf.argtypes = [_P, _I64, _P, _P, _P, _P, c_int]
-    lib.trt_lbvh_split_cut.restype = None
-    lib.trt_lbvh_split_cut.argtypes = [_P, _I64, _P, _P, f64, c_int, _P, c_int]
-    lib.trt_lbvh_sample_split.restype = None
-    lib.trt_lbvh_sample_split.argtypes = [_P, _I64, _P, _P, _P, _I64, _I64, f64, c_int, _P, _P, c_int]
-    lib.trt_lbvh_split_pmf.restype = None
-    lib.trt_lbvh_split_pmf.argtypes = [_P, _I64, _P, _P, _P, f64, c_int, _P, c_int]
-
-
-def _open(path: Path, want_hash: str) -> ctypes.CDLL | str:
-    """The library at ``path`` if it loads and matches this source; otherwise why not."""
-    try:
-        lib = ctypes.CDLL(str(path))
-    except OSError as exc:
-        return f"{path}: {exc}"
-    try:
-        _declare(lib)
-    except AttributeError as exc:
-        return f"{path}: {exc}"
-    if lib.trt_version() != _ABI_VERSION:
-        return f"{path}: ABI version {lib.trt_version()}, expected {_ABI_VERSION}"
-    got = lib.trt_source_hash().decode()
-    if got != want_hash:
-        return f"{path}: built from another source ({got}, the source is {want_hash})"
-    return lib
-
-
-def _packaged() -> list[Path]:
-    return [_HERE / f"_rays{suffix}" for suffix in importlib.machinery.EXTENSION_SUFFIXES]
-
-
-def cache_dir() -> Path:
-    """Where the run-time fallback build goes: ``$TORCHRT_NATIVE_CACHE`` or ``~/.cache/torchrt/native``."""
-    env = os.environ.get("TORCHRT_NATIVE_CACHE")
-    return Path(env) if env else Path.home() / ".cache" / "torchrt" / "native"
-
-
-def compile_library(out: Path, want_hash: str) -> str | None:
-    """Compile the kernel to ``out`` with the system C++ compiler; returns an error text or None."""
-    cxx = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++") or shutil.which("clang++")
-    if cxx is None:
-        return "no C++ compiler found (set CXX, or install g++)"
-    flags = _flags()
-    src = [str(_CSRC / str(flags["SOURCE"])), *(str(_CSRC / x) for x in flags.get("EXTRA_SOURCES", []))]  # type: ignore[attr-defined]
-    base = [cxx, *flags["COMPILE_ARGS"], "-fPIC", "-shared", f'-DTRT_SOURCE_HASH="{want_hash}"']  # type: ignore[misc]
-    out.parent.mkdir(parents=True, exist_ok=True)
-    errors = []
-    for arch in (list(flags["NATIVE_ARCH_ARGS"]), []):  # type: ignore[call-overload]
-        with tempfile.NamedTemporaryFile(dir=out.parent, suffix=".so", delete=False) as tmp:
-            tmp_path = Path(tmp.name)
-        cmd = [*base, *arch, *src, "-o", str(tmp_path), *flags["LINK_ARGS"]]  # type: ignore[misc]
-        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-        if proc.returncode == 0:
-            tmp_path.replace(out)  # atomic: concurrent processes never see a half-written library
-            return None
-        tmp_path.unlink(missing_ok=True)
-        errors.append(proc.stderr.strip().splitlines()[-1] if proc.stderr.strip() else f"exit {proc.returncode}")
-    return f"{cxx} failed: {'; '.join(errors)}"
-
-
-def library() -> ctypes.CDLL | None:
-    """The loaded kernel, building it once into the cache if needed; None (with one warning) if impossible.
-
-    ``TORCHRT_NATIVE_BUILD=0`` forbids the run-time build (only a packaged library is used).
-    """
-    if _State.tried:
-        return _State.lib
-    _State.tried = True
-    want = source_hash()
-    reasons = []
-    for path in [*_packaged(), cache_dir() / f"rays-{want}.so"]:
-        if path.exists():
-            got = _open(path, want)
-            if isinstance(got, ctypes.CDLL):
-                _State.lib, _State.path = got, path
-                return got
-            reasons.append(got)
-    if os.environ.get("TORCHRT_NATIVE_BUILD", "1") != "0":
-        target = cache_dir() / f"rays-{want}.so"
-        err = compile_library(target, want)
-        if err is None:
-            got = _open(target, want)
-            if isinstance(got, ctypes.CDLL):
-                _State.lib, _State.path = got, target
-                return got
-            reasons.append(got)
-        else:
-            reasons.append(err)
-    else:
-        reasons.append("TORCHRT_NATIVE_BUILD=0 forbids building it now")
-    _State.error = "; ".join(reasons) or "no library found"
-    warnings.warn(
-        f"torchrt: the native ray kernel is unavailable ({_State.error}); using the tensor traversal. "
-        "Run `make setup` to build it.",
-        RuntimeWarning,
-        stacklevel=2,
-    )
-    return None
+def _fn(name: str) -> object:
+    argtypes = {
+        "trt_build_bvh": [_P, _P, _I64, _INT, _INT, ctypes.c_float, _P, _P, _P, _P, _P, _P, _INT],
+        "trt_collapse": [_P, _P, _P, _I64, _INT, _P, _P, _P],
+        "trt_trace": [_P, _INT, _I32, _P, _P, _P, _P, _INT, _INT, _P, _P, _P, _I64, _P, _I64, _I64, _INT, _INT, _INT,
+                      _P, _P, _P, _P, _INT],
+    }[name]  # fmt: skip
+    return function(name, argtypes)
 
 
 def available() -> bool:
     """Whether the native kernel loads on this machine."""
-    return library() is not None
+    return library_available()
 
 
 def load_error() -> str | None:
     """Why the kernel did not load (None when it did, or before the first attempt)."""
-    return _State.error
-
-
-def library_path() -> Path | None:
-    """The file the kernel was loaded from."""
-    return _State.path
+    return library_load_error()
 
 
 def _ptr(t: torch.Tensor) -> int:
     return t.data_ptr()
-
-
-def _require(lib: ctypes.CDLL | None) -> ctypes.CDLL:
-    if lib is None:
-        raise RuntimeError(f"the native ray kernel is unavailable: {load_error()}")
-    return lib
 
 
 def build_bvh_native(
@@ -254,12 +93,13 @@ def build_bvh_native(
     Returns:
         The :class:`~torchrt.geometry.bvh.BVH`, tensor for tensor equal to the tensor build's.
     """
-    lib = _require(library())
+    fn = _fn("trt_build_bvh")
     if not 1 <= leaf_size <= 16:
         raise ValueError(f"leaf_size must be in 1..16, got {leaf_size}")
     if not 2 <= bins <= 256:
         raise ValueError(f"bins must be in 2..256, got {bins}")
-    if lo.dtype != torch.float32 or lo.device.type != "cpu" or lo.shape != hi.shape or lo.ndim != 2:
+    if (lo.dtype != torch.float32 or hi.dtype != torch.float32 or lo.device.type != "cpu" or hi.device.type != "cpu"
+            or lo.shape != hi.shape or lo.ndim != 2 or lo.shape[1] != 3):  # fmt: skip
         raise ValueError("build_bvh_native needs (P,3) float32 CPU boxes")
     lo, hi = lo.contiguous(), hi.contiguous()
     p = lo.shape[0]
@@ -272,11 +112,12 @@ def build_bvh_native(
     first = torch.empty(max_nodes, dtype=torch.int64)
     count = torch.empty(max_nodes, dtype=torch.int64)
     order = torch.empty(p, dtype=torch.int64)
-    depth = ctypes.c_int64(0)
-    m = lib.trt_build_bvh(
-        _ptr(lo), _ptr(hi), p, leaf_size, bins, traversal_cost,
-        _ptr(bounds), _ptr(first), _ptr(count), _ptr(order), ctypes.addressof(depth), torch.get_num_threads(),
+    depth, nodes = ctypes.c_int64(0), ctypes.c_int64(0)
+    call(
+        fn, _ptr(lo), _ptr(hi), p, leaf_size, bins, traversal_cost, _ptr(bounds), _ptr(first), _ptr(count),
+        _ptr(order), ctypes.addressof(depth), ctypes.addressof(nodes), torch.get_num_threads(),
     )  # fmt: skip
+    m = int(nodes.value)
     count = count[:m].contiguous()
     return BVH(bounds[: m + 1].contiguous(), first[:m].contiguous(), count, order, int(depth.value), int(count.max()))
 
@@ -320,7 +161,7 @@ def collapse(bvh: BVH, width: int = 8) -> WideBVH:
         ValueError: for a width other than 4 or 8, or a tree beyond the kernel's leaf encoding
             (more than 2**27 primitive slots).
     """
-    lib = _require(library())
+    fn = _fn("trt_collapse")
     if width not in _NODE_BYTES:
         raise ValueError(f"width must be one of 2, 4, 8; got {width}")
     bounds = bvh.bounds.to(torch.float32).contiguous()
@@ -328,13 +169,18 @@ def collapse(bvh: BVH, width: int = 8) -> WideBVH:
     m = bvh.num_nodes
     if bvh.order.numel() == 0:  # an empty scene: nothing to traverse (queries return misses at once)
         return WideBVH(torch.zeros((0, _NODE_BYTES[width]), dtype=torch.uint8), width, 0, bounds[0].clone(), 0)
-    depth = ctypes.c_int64(0)
-    used = lib.trt_collapse(_ptr(bounds), _ptr(first), _ptr(count), m, width, None, ctypes.addressof(depth))
+    if bounds.shape[0] < m or first.shape != (m,) or count.shape != (m,):
+        raise ValueError(f"collapse: inconsistent tree arrays ({tuple(bounds.shape)}, {m} nodes)")
+    depth, used_c = ctypes.c_int64(0), ctypes.c_int64(0)
+    call(fn, _ptr(bounds), _ptr(first), _ptr(count), m, width, None, ctypes.addressof(depth),
+                ctypes.addressof(used_c))  # fmt: skip
+    used = int(used_c.value)
     if used < 0:
         raise ValueError("the tree has more than 2**27 primitive slots, beyond the native leaf encoding")
     nodes = torch.empty((max(used, 0), _NODE_BYTES[width]), dtype=torch.uint8)
     if used > 0:
-        lib.trt_collapse(_ptr(bounds), _ptr(first), _ptr(count), m, width, _ptr(nodes), ctypes.addressof(depth))
+        call(fn, _ptr(bounds), _ptr(first), _ptr(count), m, width, _ptr(nodes), ctypes.addressof(depth),
+                    ctypes.addressof(used_c))  # fmt: skip
     if int(count[0]) > 0:
         root = ~((0 << 4) | (int(count[0]) - 1))
     else:
@@ -347,7 +193,7 @@ def _trace_impl(
     origin: torch.Tensor, direction: torch.Tensor, t_min: torch.Tensor, t_max: torch.Tensor,
     width: int, root: int, stack_size: int, has_spheres: bool, interleave: int, near_first: bool, any_hit: bool,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:  # fmt: skip
-    lib = _State.lib or _require(library())
+    fn = _fn("trt_trace")
     n = origin.shape[0]
     rays = (origin.contiguous(), direction.contiguous(), t_min.contiguous(), t_max.contiguous())
     for x in rays:
@@ -375,8 +221,8 @@ def _trace_impl(
         else:
             t.fill_(float("inf")), idx.fill_(-1), uv.zero_()
     elif n:
-        lib.trt_trace(
-            nodes.data_ptr(), width, root, root_box.data_ptr(), prims.data_ptr(), kind.data_ptr(), ids.data_ptr(),
+        call(
+            fn, nodes.data_ptr(), width, root, root_box.data_ptr(), prims.data_ptr(), kind.data_ptr(), ids.data_ptr(),
             has_spheres, stack_size, rays[0].data_ptr(), rays[1].data_ptr(),
             rays[2].data_ptr(), int(rays[2].shape[0] == n), rays[3].data_ptr(), int(rays[3].shape[0] == n),
             n, any_hit, interleave, near_first, t.data_ptr(), idx.data_ptr(), uv.data_ptr(), occ.data_ptr(),

@@ -7,8 +7,9 @@ ids are unified: triangles ``0..T-1`` in insertion order, then spheres ``T..T+S-
 
 Two accelerators answer the queries, with identical results (docs/ray-queries.md):
 
-* ``"native"``: the compiled CPU kernel of :mod:`torchrt.geometry.native` (8-wide nodes, all
-  threads, any batch size); float32 scenes on the CPU;
+* ``"native"``: the compiled CPU kernel of :mod:`torchrt.geometry.native`, part of
+  :mod:`torchrt.native`'s library (8-wide nodes, all threads, any batch size); float32 scenes on
+  the CPU;
 * ``"tensor"``: the tensorized traversal of :mod:`torchrt.geometry.traversal`, the portable path
   for any device and dtype, and the reference the native kernel is tested against.
 

@@ -18,31 +18,22 @@
 // Wald et al. 2008 and Embree's BVH8 (wide nodes from a binary tree).
 
 #include <algorithm>
-#include <atomic>
 #include <cfloat>
 #include <climits>
 #include <cmath>
-#include <condition_variable>
 #include <cstdint>
 #include <cstring>
 #include <functional>
-#include <mutex>
-#include <thread>
 #include <vector>
-
-#include <pthread.h>
 
 #include "shared.h"
 
-#if defined(__AVX__)
-#include <immintrin.h>
+#if defined(__SSE__)
+#include <immintrin.h>  // SSE always on x86-64; AVX where the build enables it
 #endif
-
-#define TRT_API extern "C" __attribute__((visibility("default")))
 
 namespace {
 
-constexpr int kVersion = 5;
 constexpr double kEps32 = 1.0 / 16777216.0;  // 2^-24
 
 constexpr double gamma_d(int n) { return n * kEps32 / (1.0 - n * kEps32); }
@@ -54,117 +45,7 @@ const float kFarScale = static_cast<float>(1.0 + 2.0 * gamma_d(3));
 
 using trt::sum3;  // shared.h: torch's order of a sum over 3 terms
 
-// ------------------------------------------------------------------------------------------------
-// Thread pool: persistent workers that sleep on a condition variable (no spinning, so torch's own
-// OpenMP threads keep the cores between queries). The calling thread takes part. One job at a
-// time; a concurrent caller runs its job inline.
-class Pool {
- public:
-  explicit Pool(int workers) {
-    for (int i = 0; i < workers; ++i) threads_.emplace_back([this, i] { loop(i); });
-  }
-  ~Pool() {
-    {
-      std::lock_guard<std::mutex> lk(m_);
-      stop_ = true;
-    }
-    cv_work_.notify_all();
-    for (auto& t : threads_) t.join();
-  }
-  int size() const { return static_cast<int>(threads_.size()); }
-
-  // Runs fn(chunk) for chunk in [0, chunks) on `helpers` workers plus the caller.
-  void run(int64_t chunks, int helpers, const std::function<void(int64_t)>& fn) {
-    helpers = std::min(helpers, size());
-    {
-      std::lock_guard<std::mutex> lk(m_);
-      job_ = &fn;
-      chunks_ = chunks;
-      next_.store(0);
-      wanted_ = helpers;
-      running_ = helpers;
-      ++generation_;
-    }
-    cv_work_.notify_all();
-    work(fn);
-    std::unique_lock<std::mutex> lk(m_);
-    cv_done_.wait(lk, [this] { return running_ == 0; });
-    job_ = nullptr;
-  }
-
- private:
-  void work(const std::function<void(int64_t)>& fn) {
-    for (;;) {
-      int64_t c = next_.fetch_add(1);
-      if (c >= chunks_) return;
-      fn(c);
-    }
-  }
-  void loop(int index) {
-    uint64_t seen = 0;
-    for (;;) {
-      std::unique_lock<std::mutex> lk(m_);
-      cv_work_.wait(lk, [&] { return stop_ || (generation_ != seen && index < wanted_); });
-      if (stop_) return;
-      seen = generation_;
-      const std::function<void(int64_t)>* job = job_;
-      lk.unlock();
-      work(*job);
-      lk.lock();
-      if (--running_ == 0) cv_done_.notify_all();
-    }
-  }
-
-  std::vector<std::thread> threads_;
-  std::mutex m_;
-  std::condition_variable cv_work_, cv_done_;
-  const std::function<void(int64_t)>* job_ = nullptr;
-  std::atomic<int64_t> next_{0};
-  int64_t chunks_ = 0;
-  int wanted_ = 0;
-  int running_ = 0;
-  uint64_t generation_ = 0;
-  bool stop_ = false;
-};
-
-Pool* g_pool = nullptr;
-std::mutex g_pool_mutex;  // guards g_pool creation
-std::mutex g_call_mutex;  // one pooled job at a time
-
-void after_fork_in_child() {
-  // The workers did not survive the fork: forget the pool (leaked on purpose) and start afresh.
-  g_pool = nullptr;
-  new (&g_pool_mutex) std::mutex();
-  new (&g_call_mutex) std::mutex();
-}
-
-struct ForkHook {
-  ForkHook() { pthread_atfork(nullptr, nullptr, after_fork_in_child); }
-} g_fork_hook;
-
-// Runs fn over [0, chunks) with up to `threads` threads in total; inline when threads <= 1, when
-// there is one chunk, or while another caller holds the pool.
-void parallel_for(int64_t chunks, int threads, const std::function<void(int64_t)>& fn) {
-  if (threads <= 1 || chunks <= 1) {
-    for (int64_t c = 0; c < chunks; ++c) fn(c);
-    return;
-  }
-  std::unique_lock<std::mutex> call(g_call_mutex, std::try_to_lock);
-  if (!call.owns_lock()) {
-    for (int64_t c = 0; c < chunks; ++c) fn(c);
-    return;
-  }
-  Pool* pool;
-  {
-    std::lock_guard<std::mutex> lk(g_pool_mutex);
-    if (g_pool == nullptr || g_pool->size() < threads - 1) {
-      delete g_pool;
-      g_pool = new Pool(threads - 1);
-    }
-    pool = g_pool;
-  }
-  pool->run(chunks, threads - 1, fn);
-}
+using trt::parallel_for;  // shared.h: the library's thread pool (pool.cpp)
 
 // ------------------------------------------------------------------------------------------------
 // Build: torchrt.geometry.bvh.build_bvh with axes="longest", operation for operation.
@@ -183,7 +64,7 @@ inline float box_area(const float lo[3], const float hi[3]) {
 
 struct PrimRec {
   float lo[3], hi[3], c[3];
-  int32_t id;
+  int64_t id;
 };
 
 struct OpenNode {
@@ -241,6 +122,14 @@ inline Binning make_binning(const NodeBounds& nbnd, int level_bins) {
   return g;
 }
 
+// .long() then clamp(0, nb - 1) of a bin coordinate, without the undefined cast of NaN or of a
+// value beyond int64 (a NaN centroid lands in bin 0, as torch's cast and clamp put it).
+inline int64_t bin_index(float v, int nb) {
+  if (!(v >= 0.0f)) return 0;
+  if (v >= static_cast<float>(nb)) return nb - 1;
+  return static_cast<int64_t>(v);
+}
+
 struct BinStats {
   int64_t cnt[256];
   float box[256][6];
@@ -256,8 +145,7 @@ struct BinStats {
   void add(const PrimRec* p, int64_t n, const Binning& g, uint8_t* bin_of) {
     for (int64_t i = 0; i < n; ++i) {
       const float v = (p[i].c[g.axis] - g.c_lo) * g.scale;
-      int64_t k = static_cast<int64_t>(v);  // .long() truncates
-      k = std::min<int64_t>(std::max<int64_t>(k, 0), g.nb - 1);
+      const int64_t k = bin_index(v, g.nb);
       bin_of[i] = static_cast<uint8_t>(k);
       cnt[k] += 1;
       for (int a = 0; a < 3; ++a) {
@@ -1064,27 +952,15 @@ void dispatch_width(const Scene& s, const Rays& rays, int64_t b, int64_t e, floa
 // ------------------------------------------------------------------------------------------------
 // C ABI.
 
-#ifndef TRT_SOURCE_HASH
-#define TRT_SOURCE_HASH "unknown"
-#endif
+namespace {
 
-namespace trt {
-void parallel_for(int64_t chunks, int threads, const std::function<void(int64_t)>& fn) {
-  ::parallel_for(chunks, threads, fn);
-}
-}  // namespace trt
-
-TRT_API int trt_version() { return kVersion; }
-
-// The hash of the source and flags this library was built from (torchrt.geometry.native.source_hash).
-TRT_API const char* trt_source_hash() { return TRT_SOURCE_HASH; }
-
-// Builds the binary BVH over P primitive boxes exactly as build_bvh(axes="longest") does.
-// Outputs: bounds ((2P-1)+1) x 6, first and count (2P-1), order (P), depth. Returns the node count.
-TRT_API int64_t trt_build_bvh(const float* lo, const float* hi, int64_t P, int leaf_size, int bins,
-                              float traversal_cost, float* out_bounds, int64_t* out_first, int64_t* out_count,
-                              int64_t* out_order, int64_t* out_depth, int threads) {
+int64_t build_bvh(const float* lo, const float* hi, int64_t P, int leaf_size, int bins, float traversal_cost,
+                  float* out_bounds, int64_t* out_first, int64_t* out_count, int64_t* out_order, int64_t* out_depth,
+                  int threads) {
   if (P <= 0) return 0;
+  trt::require(leaf_size >= 1 && leaf_size <= 16, "trt_build_bvh: leaf_size must be in 1..16");
+  trt::require(bins >= 2 && bins <= 256, "trt_build_bvh: bins must be in 2..256");
+  trt::require(P <= (int64_t(1) << 40), "trt_build_bvh: more than 2^40 primitives");
   std::vector<PrimRec> a(P), b(P);
   const int64_t fill_blocks = std::max(1, threads) * 4;
   parallel_for(fill_blocks, P > 65536 ? threads : 1, [&](int64_t blk) {
@@ -1094,7 +970,7 @@ TRT_API int64_t trt_build_bvh(const float* lo, const float* hi, int64_t P, int l
         a[i].hi[k] = hi[3 * i + k];
         a[i].c[k] = 0.5f * (lo[3 * i + k] + hi[3 * i + k]);
       }
-      a[i].id = static_cast<int32_t>(i);
+      a[i].id = i;
     }
   });
   const int64_t max_nodes = 2 * P - 1;
@@ -1162,18 +1038,31 @@ TRT_API int64_t trt_build_bvh(const float* lo, const float* hi, int64_t P, int l
   return next_id;
 }
 
-// Collapses a binary BVH (internal root) into width-4 or width-8 nodes of 128 or 256 bytes; with
-// `out_nodes` null it only counts them (the caller then allocates exactly that many). Returns the
-// node count, and the wide depth through `out_depth`; -1 when a leaf would not fit the 28-bit slot
-// encoding.
-TRT_API int64_t trt_collapse(const float* bounds, const int64_t* first, const int64_t* count, int64_t M, int width,
-                             void* out_nodes, int64_t* out_depth) {
+}  // namespace
+
+// Builds the binary BVH over P primitive boxes exactly as build_bvh(axes="longest") does.
+// Outputs: bounds ((2P-1)+1) x 6, first and count (2P-1), order (P), depth, and the node count.
+TRT_API int trt_build_bvh(const float* lo, const float* hi, int64_t P, int leaf_size, int bins, float traversal_cost,
+                          float* out_bounds, int64_t* out_first, int64_t* out_count, int64_t* out_order,
+                          int64_t* out_depth, int64_t* out_nodes, int threads) {
+  TRT_GUARD({
+    *out_nodes = build_bvh(lo, hi, P, leaf_size, bins, traversal_cost, out_bounds, out_first, out_count, out_order,
+                           out_depth, threads);
+  })
+}
+
+namespace {
+
+int64_t collapse(const float* bounds, const int64_t* first, const int64_t* count, int64_t M, int width,
+                 void* out_nodes, int64_t* out_depth) {
   if (M <= 1 || count[0] > 0) {  // a leaf root, or an empty tree
     *out_depth = 0;
     return 0;
   }
+  trt::require(width == 2 || width == 4 || width == 8, "trt_collapse: width must be 2, 4 or 8");
   for (int64_t i = 0; i < M; ++i) {
     if (count[i] > 0 && (first[i] + count[i] > (int64_t(1) << 27) || count[i] > 16)) return -1;
+    trt::require(count[i] > 0 || (first[i] > 0 && first[i] + 1 < M), "trt_collapse: a child index is out of range");
   }
   if (width == 8) {
     Collapser<8> c{bounds, first, count, static_cast<WideNode<8>*>(out_nodes)};
@@ -1193,16 +1082,25 @@ TRT_API int64_t trt_collapse(const float* bounds, const int64_t* first, const in
   return c.used;
 }
 
-// Closest hit (any_hit == 0: t, prim id, uv) or occlusion (any_hit == 1: occ) of N rays; t_min and
-// t_max hold N values, or one (stride 0) shared by every ray. `interleave` rays are in flight per
-// thread (1, 4 or 8) and `near_first` orders the children of closest-hit queries; the results
-// depend on neither.
-TRT_API void trt_trace(const void* nodes, int width, int32_t root, const float* root_box, const float* prims,
-                       const int64_t* kind, const int64_t* ids, int has_spheres, int stack_size, const float* O,
-                       const float* D, const float* TMIN, int64_t tmin_stride, const float* TMAX, int64_t tmax_stride,
-                       int64_t N, int any_hit, int interleave, int near_first, float* out_t, int64_t* out_id,
-                       float* out_uv, uint8_t* out_occ, int threads) {
+}  // namespace
+
+// Collapses a binary BVH (internal root) into width-2, 4 or 8 nodes of 64, 128 or 256 bytes; with
+// `out_nodes` null it only counts them (the caller then allocates exactly that many). Writes the
+// node count (-1 when a leaf would not fit the 28-bit slot encoding) and the wide depth.
+TRT_API int trt_collapse(const float* bounds, const int64_t* first, const int64_t* count, int64_t M, int width,
+                         void* out_nodes, int64_t* out_depth, int64_t* out_used) {
+  TRT_GUARD({ *out_used = collapse(bounds, first, count, M, width, out_nodes, out_depth); })
+}
+
+namespace {
+
+void trace(const void* nodes, int width, int32_t root, const float* root_box, const float* prims, const int64_t* kind,
+           const int64_t* ids, int has_spheres, int stack_size, const float* O, const float* D, const float* TMIN,
+           int64_t tmin_stride, const float* TMAX, int64_t tmax_stride, int64_t N, int any_hit, int interleave,
+           int near_first, float* out_t, int64_t* out_id, float* out_uv, uint8_t* out_occ, int threads) {
   if (N <= 0) return;
+  trt::require(width == 2 || width == 4 || width == 8, "trt_trace: width must be 2, 4 or 8");
+  trt::require(stack_size > 0 && stack_size < (1 << 20), "trt_trace: stack size out of range");
   Scene s{nodes, width, root, root_box, prims, kind, ids, has_spheres != 0, stack_size, interleave, near_first != 0};
   Rays rays{O, D, TMIN, TMAX, tmin_stride, tmax_stride};
   const int64_t chunk = 256;
@@ -1222,4 +1120,19 @@ TRT_API void trt_trace(const void* nodes, int width, int32_t root, const float* 
     }
   };
   parallel_for(chunks, N >= 2 * chunk ? threads : 1, fn);
+}
+
+}  // namespace
+
+// Closest hit (any_hit == 0: t, prim id, uv) or occlusion (any_hit == 1: occ) of N rays; t_min and
+// t_max hold N values, or one (stride 0) shared by every ray. `interleave` rays are in flight per
+// thread (1, 4 or 8) and `near_first` orders the children of closest-hit queries; the results
+// depend on neither.
+TRT_API int trt_trace(const void* nodes, int width, int32_t root, const float* root_box, const float* prims,
+                      const int64_t* kind, const int64_t* ids, int has_spheres, int stack_size, const float* O,
+                      const float* D, const float* TMIN, int64_t tmin_stride, const float* TMAX, int64_t tmax_stride,
+                      int64_t N, int any_hit, int interleave, int near_first, float* out_t, int64_t* out_id,
+                      float* out_uv, uint8_t* out_occ, int threads) {
+  TRT_GUARD({ trace(nodes, width, root, root_box, prims, kind, ids, has_spheres, stack_size, O, D, TMIN, tmin_stride,
+                    TMAX, tmax_stride, N, any_hit, interleave, near_first, out_t, out_id, out_uv, out_occ, threads); })
 }

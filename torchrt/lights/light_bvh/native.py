@@ -2,7 +2,7 @@
 
 The level-by-level tensor code of :mod:`.tree` and :mod:`.split` launches a few dozen small
 float64 operations per tree level; on the CPU the same computations run here lane by lane in
-``torchrt/geometry/csrc/light_bvh.cpp`` (part of the library that :mod:`torchrt.geometry.native`
+``torchrt/lights/csrc/light_bvh.cpp`` (part of the library that :mod:`torchrt.native`
 loads), on torch's threads. The tensor code stays the reference and the path on other devices;
 ``tests/lights/test_light_bvh_native.py`` holds the two together (same lights, pmfs within
 float64 rounding).
@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING
 
 import torch
 
-from torchrt.geometry import native as _kernel
+from torchrt.native import call, function, library
 
 if TYPE_CHECKING:
     from torchrt.lights.light_bvh.tree import LightBVH
@@ -45,7 +45,7 @@ def usable(*tensors: torch.Tensor) -> bool:
         return False
     if any(t.device.type != "cpu" for t in tensors):
         return False
-    return _kernel.library() is not None
+    return library() is not None
 
 
 def _c(t: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
@@ -60,11 +60,41 @@ def _tree(bvh: LightBVH) -> tuple[_Tree, list[torch.Tensor]]:
     return rec, keep
 
 
-def _lib() -> ctypes.CDLL:
-    lib = _kernel.library()
-    if lib is None:
-        raise RuntimeError("the native light BVH queries need the native kernel (see torchrt.geometry.native)")
-    return lib
+_P, _I64, _INT, _F64 = ctypes.c_void_p, ctypes.c_int64, ctypes.c_int, ctypes.c_double
+_ARGTYPES = {
+    "trt_lbvh_descend": [_P, _I64, _P, _P, _P, _P, _P, _P, _INT],
+    "trt_lbvh_pmf": [_P, _I64, _P, _P, _P, _P, _INT],
+    "trt_lbvh_split_cut": [_P, _I64, _P, _P, _F64, _INT, _P, _INT],
+    "trt_lbvh_sample_split": [_P, _I64, _P, _P, _P, _I64, _I64, _F64, _INT, _P, _P, _INT],
+    "trt_lbvh_split_pmf": [_P, _I64, _P, _P, _P, _F64, _INT, _P, _INT],
+}
+
+
+def _call(name: str, *args: object) -> None:
+    call(function(name, _ARGTYPES[name]), *args)
+
+
+def _points(p: torch.Tensor, n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, int]:
+    """``p`` and ``n`` as contiguous (N,3) float64 CPU tensors (ValueError otherwise)."""
+    if p.ndim != 2 or p.shape[1] != 3 or n.shape != p.shape:
+        raise ValueError(f"light BVH queries need (N,3) points and normals, got {tuple(p.shape)} and {tuple(n.shape)}")
+    return _c(p, F64), _c(n, F64), int(p.shape[0])
+
+
+def _nodes(node: torch.Tensor, bvh: LightBVH, num: int, what: str) -> torch.Tensor:
+    """``node`` as (N,) int64 node indices of ``bvh`` (ValueError for another shape or an index out of range)."""
+    if node.shape != (num,):
+        raise ValueError(f"light BVH {what}: want ({num},) node indices, got {tuple(node.shape)}")
+    node = _c(node, torch.int64)
+    if num and (int(node.min()) < 0 or int(node.max()) >= bvh.num_nodes):
+        raise ValueError(f"light BVH {what}: node index out of range 0..{bvh.num_nodes - 1}")
+    return node
+
+
+def _slots(m: int) -> int:
+    if not 1 <= int(m) <= 64:
+        raise ValueError(f"light BVH splitting: m must be in 1..64, got {m}")
+    return int(m)
 
 
 def descend(
@@ -72,14 +102,19 @@ def descend(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """One stochastic descent per lane from ``start`` (N,) nodes (None: the root): ``(leaf, pmf)``."""
     rec, keep = _tree(bvh)
-    num = p.shape[0]
-    p, n, u = _c(p, F64), _c(n, F64), _c(u, F64)
-    st = _c(start, torch.int64) if start is not None else None
+    p, n, num = _points(p, n)
+    if u.shape != (num,):
+        raise ValueError(f"light BVH descent: want ({num},) uniforms, got {tuple(u.shape)}")
+    u = _c(u, F64)
+    st = _nodes(start, bvh, num, "descent") if start is not None else None
     leaf = torch.empty(num, dtype=torch.int64)
     prob = torch.empty(num, dtype=F64)
     start_ptr = st.data_ptr() if st is not None else None
-    _lib().trt_lbvh_descend(ctypes.byref(rec), num, start_ptr, p.data_ptr(), n.data_ptr(), u.data_ptr(),
-                            leaf.data_ptr(), prob.data_ptr(), torch.get_num_threads())  # fmt: skip
+    if num and bvh.num_nodes:
+        _call("trt_lbvh_descend", ctypes.byref(rec), num, start_ptr, p.data_ptr(), n.data_ptr(), u.data_ptr(),
+              leaf.data_ptr(), prob.data_ptr(), torch.get_num_threads())  # fmt: skip
+    else:
+        leaf.fill_(-1), prob.zero_()
     del keep
     return leaf, prob
 
@@ -87,11 +122,12 @@ def descend(
 def leaf_pmf(bvh: LightBVH, node: torch.Tensor, p: torch.Tensor, n: torch.Tensor) -> torch.Tensor:
     """Probability (N,) of a descent from the root reaching leaf ``node`` (N,) (the tree part of the pmf)."""
     rec, keep = _tree(bvh)
-    num = p.shape[0]
-    node, p, n = _c(node, torch.int64), _c(p, F64), _c(n, F64)
+    p, n, num = _points(p, n)
+    node = _nodes(node, bvh, num, "pmf")
     prob = torch.empty(num, dtype=F64)
-    _lib().trt_lbvh_pmf(ctypes.byref(rec), num, node.data_ptr(), p.data_ptr(), n.data_ptr(), prob.data_ptr(),
-                        torch.get_num_threads())  # fmt: skip
+    if num:
+        _call("trt_lbvh_pmf", ctypes.byref(rec), num, node.data_ptr(), p.data_ptr(), n.data_ptr(), prob.data_ptr(),
+              torch.get_num_threads())  # fmt: skip
     del keep
     return prob
 
@@ -99,11 +135,12 @@ def leaf_pmf(bvh: LightBVH, node: torch.Tensor, p: torch.Tensor, n: torch.Tensor
 def split_cut(bvh: LightBVH, p: torch.Tensor, n: torch.Tensor, threshold: float, m: int) -> torch.Tensor:
     """The split cut (N, m) int64 at every lane (:func:`~torchrt.lights.light_bvh.split.split_cut`)."""
     rec, keep = _tree(bvh)
-    num = p.shape[0]
-    p, n = _c(p, F64), _c(n, F64)
+    p, n, num = _points(p, n)
+    m = _slots(m)
     slots = torch.empty(num, m, dtype=torch.int64)
-    _lib().trt_lbvh_split_cut(ctypes.byref(rec), num, p.data_ptr(), n.data_ptr(), float(threshold), m,
-                              slots.data_ptr(), torch.get_num_threads())  # fmt: skip
+    if num:
+        _call("trt_lbvh_split_cut", ctypes.byref(rec), num, p.data_ptr(), n.data_ptr(), float(threshold), m,
+              slots.data_ptr(), torch.get_num_threads())  # fmt: skip
     del keep
     return slots
 
@@ -113,13 +150,17 @@ def sample_split_tree(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Leaves and pmfs (N, m) below the ``m`` slots of the cut, slot ``j`` descending with ``u[:, offset + j]``."""
     rec, keep = _tree(bvh)
-    num = p.shape[0]
-    p, n, u = _c(p, F64), _c(n, F64), _c(u, F64)
+    p, n, num = _points(p, n)
+    m = _slots(m)
+    if u.ndim != 2 or u.shape[0] != num or not 0 <= offset <= u.shape[1] - m:
+        raise ValueError(f"light BVH splitting: want ({num}, >= offset + m) uniforms, got {tuple(u.shape)}, "
+                         f"offset {offset}, m {m}")  # fmt: skip
+    u = _c(u, F64)
     leaf = torch.empty(num, m, dtype=torch.int64)
     prob = torch.empty(num, m, dtype=F64)
-    _lib().trt_lbvh_sample_split(ctypes.byref(rec), num, p.data_ptr(), n.data_ptr(), u.data_ptr(), u.shape[1],
-                                 offset, float(threshold), m, leaf.data_ptr(), prob.data_ptr(),
-                                 torch.get_num_threads())  # fmt: skip
+    if num:
+        _call("trt_lbvh_sample_split", ctypes.byref(rec), num, p.data_ptr(), n.data_ptr(), u.data_ptr(), u.shape[1],
+              offset, float(threshold), m, leaf.data_ptr(), prob.data_ptr(), torch.get_num_threads())  # fmt: skip
     del keep
     return leaf, prob
 
@@ -129,10 +170,12 @@ def split_pmf_tree(
 ) -> torch.Tensor:
     """Probability (N,) of leaf ``node`` within its slot of the ``m``-slot cut at each lane (0 outside the cut)."""
     rec, keep = _tree(bvh)
-    num = p.shape[0]
-    node, p, n = _c(node, torch.int64), _c(p, F64), _c(n, F64)
+    p, n, num = _points(p, n)
+    node = _nodes(node, bvh, num, "split pmf")
+    m = _slots(m)
     prob = torch.empty(num, dtype=F64)
-    _lib().trt_lbvh_split_pmf(ctypes.byref(rec), num, node.data_ptr(), p.data_ptr(), n.data_ptr(), float(threshold),
-                              m, prob.data_ptr(), torch.get_num_threads())  # fmt: skip
+    if num:
+        _call("trt_lbvh_split_pmf", ctypes.byref(rec), num, node.data_ptr(), p.data_ptr(), n.data_ptr(),
+              float(threshold), m, prob.data_ptr(), torch.get_num_threads())  # fmt: skip
     del keep
     return prob

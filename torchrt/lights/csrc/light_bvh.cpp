@@ -17,32 +17,15 @@
 #include <cstdint>
 #include <vector>
 
+#include "light_bvh.h"
 #include "shared.h"
 
-#define TRT_API extern "C" __attribute__((visibility("default")))
-
-extern "C" {
-// The tree, as torchrt/lights/light_bvh/native.py's ctypes Structure lays it out.
-struct TrtLightTree {
-  const double* feat;        // (M,13)
-  const int64_t* child;      // (M,)
-  const int64_t* parent;     // (M,)
-  const double* power_mean;  // (M,)
-  const double* power_var;   // (M,)
-  int64_t num_nodes;
-  double scale;        // diameter of the root's bounding sphere
-  double power_scale;  // mean power of the tree's lights
-};
-}
+namespace trt {
+namespace lbvh {
 
 namespace {
-
-constexpr int kFeat = 13;
-constexpr double kOneMinusEps = 1.0 - 1.1102230246251565e-16;  // 1 - 2^-53
-
-using trt::sum3;  // shared.h: torch's order of a sum over 3 terms
-
 inline double clamp_min(double x, double lo) { return x < lo ? lo : x; }  // NaN stays NaN, as torch.clamp
+}  // namespace
 
 // importance.py _importance: pbrt-v4's LightBounds::Importance of one node at (p, n).
 double importance(const double* f, const double* p, const double* n) {
@@ -121,16 +104,6 @@ double split_error(const TrtLightTree& t, int64_t node, const double* p) {
   return (inside || !std::isfinite(err)) ? 1.0 : err;
 }
 
-// Per-thread work space of split_cut for cuts of m slots (and the cut itself, for the callers that
-// only walk or descend from it).
-struct CutScratch {
-  explicit CutScratch(int m) : err(m), order(m), open(m), cut(m) { empties.reserve(m); }
-  std::vector<double> err;
-  std::vector<int> order, empties;
-  std::vector<uint8_t> open;
-  std::vector<int64_t> cut;
-};
-
 // split.py split_cut for one lane: rounds in which the open nodes whose error exceeds the
 // threshold are replaced by their children, granted by decreasing error (ties by slot) while slots
 // are free; the r-th granted request puts its second child in the r-th empty slot; children
@@ -202,6 +175,17 @@ double walk_up(const TrtLightTree& t, int64_t node, const double* p, const doubl
   }
 }
 
+}  // namespace lbvh
+}  // namespace trt
+
+namespace {
+
+using trt::lbvh::CutScratch;
+using trt::lbvh::descend;
+using trt::lbvh::kOneMinusEps;
+using trt::lbvh::split_cut;
+using trt::lbvh::walk_up;
+
 constexpr int64_t kChunk = 256;
 
 void lanes(int64_t count, int threads, const std::function<void(int64_t, int64_t)>& fn) {
@@ -214,70 +198,83 @@ void lanes(int64_t count, int threads, const std::function<void(int64_t, int64_t
 }  // namespace
 
 // One descent per lane from start[i] (the root where start is null): leaf node and its probability.
-TRT_API void trt_lbvh_descend(const TrtLightTree* tree, int64_t count, const int64_t* start, const double* p,
+TRT_API int trt_lbvh_descend(const TrtLightTree* tree, int64_t count, const int64_t* start, const double* p,
                               const double* n, const double* u, int64_t* out_leaf, double* out_prob, int threads) {
-  const TrtLightTree& t = *tree;
-  lanes(count, threads, [&](int64_t a, int64_t b) {
-    for (int64_t i = a; i < b; ++i) descend(t, start ? start[i] : 0, p + 3 * i, n + 3 * i, u[i], out_leaf + i,
-                                            out_prob + i);
-  });
+  TRT_GUARD({
+    const TrtLightTree& t = *tree;
+    lanes(count, threads, [&](int64_t a, int64_t b) {
+      for (int64_t i = a; i < b; ++i) descend(t, start ? start[i] : 0, p + 3 * i, n + 3 * i, u[i], out_leaf + i,
+                                              out_prob + i);
+    });
+  })
 }
 
 // The probability of reaching leaf node[i] from the root (LightBVH.pmf without the infinite lights).
-TRT_API void trt_lbvh_pmf(const TrtLightTree* tree, int64_t count, const int64_t* node, const double* p,
+TRT_API int trt_lbvh_pmf(const TrtLightTree* tree, int64_t count, const int64_t* node, const double* p,
                           const double* n, double* out_prob, int threads) {
-  const TrtLightTree& t = *tree;
-  lanes(count, threads, [&](int64_t a, int64_t b) {
-    for (int64_t i = a; i < b; ++i) out_prob[i] = walk_up(t, node[i], p + 3 * i, n + 3 * i, nullptr, 0);
-  });
+  TRT_GUARD({
+    const TrtLightTree& t = *tree;
+    lanes(count, threads, [&](int64_t a, int64_t b) {
+      for (int64_t i = a; i < b; ++i) out_prob[i] = walk_up(t, node[i], p + 3 * i, n + 3 * i, nullptr, 0);
+    });
+  })
 }
 
 // The split cut (count, m) at every lane (split.py split_cut).
-TRT_API void trt_lbvh_split_cut(const TrtLightTree* tree, int64_t count, const double* p, const double* n,
+TRT_API int trt_lbvh_split_cut(const TrtLightTree* tree, int64_t count, const double* p, const double* n,
                                 double threshold, int m, int64_t* out_slots, int threads) {
-  const TrtLightTree& t = *tree;
-  lanes(count, threads, [&](int64_t a, int64_t b) {
-    CutScratch w(m);
-    for (int64_t i = a; i < b; ++i) split_cut(t, p + 3 * i, n + 3 * i, threshold, m, out_slots + i * m, w);
-  });
+  TRT_GUARD({
+    trt::require(m >= 1 && m <= 64, "trt_lbvh_split_cut: m must be in 1..64");
+    const TrtLightTree& t = *tree;
+    lanes(count, threads, [&](int64_t a, int64_t b) {
+      CutScratch w(m);
+      for (int64_t i = a; i < b; ++i) split_cut(t, p + 3 * i, n + 3 * i, threshold, m, out_slots + i * m, w);
+    });
+  })
 }
 
 // Splitting's samples: the cut (count, m), then one descent below every slot with u[i * u_stride +
 // u_offset + j]; out_leaf -1 and out_prob 0 in unused slots and failed descents.
-TRT_API void trt_lbvh_sample_split(const TrtLightTree* tree, int64_t count, const double* p, const double* n,
+TRT_API int trt_lbvh_sample_split(const TrtLightTree* tree, int64_t count, const double* p, const double* n,
                                    const double* u, int64_t u_stride, int64_t u_offset, double threshold, int m,
                                    int64_t* out_leaf, double* out_prob, int threads) {
-  const TrtLightTree& t = *tree;
-  lanes(count, threads, [&](int64_t a, int64_t b) {
-    CutScratch w(m);
-    std::vector<int64_t>& cut = w.cut;
-    for (int64_t i = a; i < b; ++i) {
-      split_cut(t, p + 3 * i, n + 3 * i, threshold, m, cut.data(), w);
-      for (int j = 0; j < m; ++j) {
-        int64_t* leaf = out_leaf + i * m + j;
-        double* prob = out_prob + i * m + j;
-        if (cut[j] < 0) {
-          *leaf = -1;
-          *prob = 0.0;
-          continue;
+  TRT_GUARD({
+    trt::require(m >= 1 && m <= 64, "trt_lbvh_sample_split: m must be in 1..64");
+    const TrtLightTree& t = *tree;
+    lanes(count, threads, [&](int64_t a, int64_t b) {
+      CutScratch w(m);
+      std::vector<int64_t>& cut = w.cut;
+      for (int64_t i = a; i < b; ++i) {
+        split_cut(t, p + 3 * i, n + 3 * i, threshold, m, cut.data(), w);
+        for (int j = 0; j < m; ++j) {
+          int64_t* leaf = out_leaf + i * m + j;
+          double* prob = out_prob + i * m + j;
+          if (cut[j] < 0) {
+            *leaf = -1;
+            *prob = 0.0;
+            continue;
+          }
+          const double uj = std::min(std::max(u[i * u_stride + u_offset + j], 0.0), kOneMinusEps);
+          descend(t, cut[j], p + 3 * i, n + 3 * i, uj, leaf, prob);
         }
-        const double uj = std::min(std::max(u[i * u_stride + u_offset + j], 0.0), kOneMinusEps);
-        descend(t, cut[j], p + 3 * i, n + 3 * i, uj, leaf, prob);
       }
-    }
-  });
+    });
+  })
 }
 
 // The probability of leaf node[i] within its slot of the cut at lane i (split.py split_pmf, tree part).
-TRT_API void trt_lbvh_split_pmf(const TrtLightTree* tree, int64_t count, const int64_t* node, const double* p,
+TRT_API int trt_lbvh_split_pmf(const TrtLightTree* tree, int64_t count, const int64_t* node, const double* p,
                                 const double* n, double threshold, int m, double* out_prob, int threads) {
-  const TrtLightTree& t = *tree;
-  lanes(count, threads, [&](int64_t a, int64_t b) {
-    CutScratch w(m);
-    std::vector<int64_t>& cut = w.cut;
-    for (int64_t i = a; i < b; ++i) {
-      split_cut(t, p + 3 * i, n + 3 * i, threshold, m, cut.data(), w);
-      out_prob[i] = walk_up(t, node[i], p + 3 * i, n + 3 * i, cut.data(), m);
-    }
-  });
+  TRT_GUARD({
+    trt::require(m >= 1 && m <= 64, "trt_lbvh_split_pmf: m must be in 1..64");
+    const TrtLightTree& t = *tree;
+    lanes(count, threads, [&](int64_t a, int64_t b) {
+      CutScratch w(m);
+      std::vector<int64_t>& cut = w.cut;
+      for (int64_t i = a; i < b; ++i) {
+        split_cut(t, p + 3 * i, n + 3 * i, threshold, m, cut.data(), w);
+        out_prob[i] = walk_up(t, node[i], p + 3 * i, n + 3 * i, cut.data(), m);
+      }
+    });
+  })
 }

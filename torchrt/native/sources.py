@@ -1,0 +1,34 @@
+"""The sources and flags of torchrt's native library (``torchrt/native/_kernels*.so``).
+
+Plain constants, no imports: ``setup.py`` and :mod:`torchrt.native.build` read this file by path
+(:func:`torchrt.native.build.load_spec`). Paths are relative to ``ROOT``, the ``torchrt`` folder;
+each package keeps its C++ beside its Python (``geometry/csrc``, ``lights/csrc``, ...), and this
+library links them, so that the path tracer's kernel calls the ray traversal and the light BVH
+directly.
+
+``-ffp-contract=off`` is part of the kernels' exactness contract (no fused multiply-add, so every
+rounding is the one the source spells, on every instruction set); ``-ffast-math`` must never be
+added. ``-fno-trapping-math`` and ``-fno-math-errno`` change no result; they let the compiler turn
+selects into vector blends and call no ``errno``-setting ``sqrt``.
+"""
+
+NAME = "kernels"
+ROOT = ".."
+SOURCES = [
+    "native/csrc/pool.cpp",
+    "geometry/csrc/rays.cpp",
+    "lights/csrc/light_bvh.cpp",
+]
+HEADERS = [
+    "native/csrc/shared.h",
+    "lights/csrc/light_bvh.h",
+]
+INCLUDE_DIRS = ["native/csrc", "lights/csrc"]
+COMPILE_ARGS = [
+    "-O3", "-std=c++17", "-ffp-contract=off", "-fno-math-errno", "-fno-trapping-math", "-fvisibility=hidden",
+]  # fmt: skip
+#: Tried first, in order, then the portable build (no instruction-set flag).
+NATIVE_ARGS = [["-march=native"]]
+LINK_ARGS = ["-lpthread"]
+#: The macro through which the library reports its build hash (``trt_source_hash``).
+HASH_MACRO = "TRT_SOURCE_HASH"

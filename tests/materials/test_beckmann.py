@@ -59,7 +59,7 @@ def test_conductor_chi2(alpha, theta):
     wo1 = sph(theta, 20)
 
     def sample(u):
-        wi, _, _, ok = rough_conductor_sample(alpha, wo1.expand(u.shape[0], 3), u, distribution=BK)
+        wi, _, _, ok, _ = rough_conductor_sample(alpha, wo1.expand(u.shape[0], 3), u, distribution=BK)
         return wi, ok.double()
 
     def pdf(wi):
@@ -109,7 +109,7 @@ def test_conductor_weight_is_eval_over_pdf_and_white_furnace(alpha):
     u = torch.rand(200_000, 2, generator=torch.Generator().manual_seed(1), dtype=F64)
     for theta in (0.0, 40.0, 80.0):
         wo = sph(theta, 0, u.shape[0])
-        wi, w, p, ok = rough_conductor_sample(alpha, wo, u, distribution=BK)
+        wi, w, p, ok, _ = rough_conductor_sample(alpha, wo, u, distribution=BK)
         torch.testing.assert_close(w[ok], rough_conductor_eval(alpha, wo[ok], wi[ok], distribution=BK) / p[ok][:, None])
         albedo = float(w[:, 0].mean())  # a perfect mirror's microfacets: single scattering loses energy, never gains
         assert 0.0 < albedo <= 1.0 + 3 * float(w[:, 0].std()) / math.sqrt(len(u))
@@ -196,7 +196,7 @@ def test_sampling_all_normals_chi2(kind, dist, alpha, theta):
     def sample(u):
         wo = wo1.expand(u.shape[0], 3)
         if kind == "conductor":
-            wi, _, _, ok = rough_conductor_sample(alpha, wo, u[:, :2], distribution=dist, visible=False)
+            wi, _, _, ok, _ = rough_conductor_sample(alpha, wo, u[:, :2], distribution=dist, visible=False)
             return wi, ok.double()
         if kind == "dielectric":
             s = rough_dielectric_sample(alpha, 1.5, wo, u[:, 2], u[:, :2], dist, visible=False)
@@ -219,7 +219,7 @@ def test_sampling_all_normals_chi2(kind, dist, alpha, theta):
 def test_sampling_all_normals_weights_are_eval_over_pdf():
     u = torch.rand(50_000, 3, generator=torch.Generator().manual_seed(9), dtype=F64)
     wo = sph(35, 10, u.shape[0])
-    wi, w, p, ok = rough_conductor_sample(0.3, wo, u[:, :2], distribution=BK, visible=False)
+    wi, w, p, ok, _ = rough_conductor_sample(0.3, wo, u[:, :2], distribution=BK, visible=False)
     torch.testing.assert_close(w[ok], rough_conductor_eval(0.3, wo[ok], wi[ok], distribution=BK) / p[ok][:, None])
     s = rough_dielectric_sample(0.3, 1.5, wo, u[:, 2], u[:, :2], BK, visible=False)
     v = s.valid

@@ -35,9 +35,9 @@ def test_chi2_sampling_matches_pdf(kind, alpha, theta):
     def sample(u):
         wo = wo1.expand(u.shape[0], 3)
         if kind == "diffuse":
-            wi, _, _, ok = diffuse_sample(torch.ones(3, dtype=F64), wo, u)
+            wi, _, _, ok, _ = diffuse_sample(torch.ones(3, dtype=F64), wo, u)
         else:
-            wi, _, _, ok = rough_conductor_sample(alpha, wo, u)
+            wi, _, _, ok, _ = rough_conductor_sample(alpha, wo, u)
         return wi, torch.where(ok, 1.0, 0.0)
 
     def pdf(wi):
@@ -54,14 +54,14 @@ def test_weight_is_eval_over_pdf_and_furnace(alpha):
     u = torch.rand(200_000, 2, generator=g, dtype=F64)
     for theta in (0.0, 40.0, 80.0):
         wo = sph(theta, 0).expand(u.shape[0], 3)
-        wi, w, p, ok = rough_conductor_sample(alpha, wo, u)
+        wi, w, p, ok, _ = rough_conductor_sample(alpha, wo, u)
         f = rough_conductor_eval(alpha, wo[ok], wi[ok])
         torch.testing.assert_close(w[ok], f / p[ok][:, None], rtol=1e-9, atol=0)
         albedo = float(w[:, 0].mean())  # perfect-mirror Fresnel: single-scattering albedo
         assert 0.0 < albedo <= 1.0 + 3 * float(w[:, 0].std()) / math.sqrt(len(u))
         if alpha == 0.05 and theta < 50:
             assert albedo > 0.97  # almost smooth: almost all energy reflected
-    wi, w, _, _ = diffuse_sample(torch.ones(3, dtype=F64), sph(30, 0).expand(1000, 3), u[:1000])
+    wi, w, _, _, _ = diffuse_sample(torch.ones(3, dtype=F64), sph(30, 0).expand(1000, 3), u[:1000])
     assert torch.equal(w, torch.ones_like(w))  # white Lambertian furnace: exactly 1 per sample
 
 

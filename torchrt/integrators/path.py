@@ -1,14 +1,10 @@
 """The wavefront path tracer: next-event estimation, BSDF sampling and MIS, Russian roulette.
 
-One call shades a batch of camera rays (lanes). Each bounce runs, for the live lanes only:
-one closest-hit query, emission of what was hit (MIS-weighted against light sampling), one
-light sample with its shadow (occlusion) query, one BSDF sample, Russian roulette, and
-compaction. Estimator (Veach 1997, ch. 9; pbrt-v4 ``PathIntegrator::Li``)::
-
-    L = sum over vertices of  beta * [ Le(hit) w_bsdf + f(wo, wl) Le(wl) w_light / p_light(wl) ]
-
-with the power heuristic ``w_a = p_a^2 / (p_a^2 + p_b^2)`` (both pdfs per unit solid angle,
-the light pdf including its selection probability), ``w = 1`` for delta lobes and delta lights.
+One call shades a batch of camera rays (lanes). Each bounce runs the stages of
+:mod:`torchrt.integrators.path_stages` over a :class:`~torchrt.integrators.path_state.PathState`
+of the live paths: the closest hit, the emission found there (MIS-weighted against light
+sampling), the compaction to the paths that go on from surfaces, next-event estimation with its
+shadow query, and BSDF sampling with Russian roulette.
 
 Depth follows Mitsuba 3: ``max_depth = 1`` shows emitters seen directly, ``2`` adds direct
 lighting, and so on (``-1``: unbounded, ended by Russian roulette). Russian roulette starts at
@@ -23,30 +19,34 @@ BSDF-sampled hit on that light is weighted with.
 Strategies (the study flips them): ``"mis"`` (both, weighted), ``"light"`` (light sampling
 only; emitters found by BSDF sampling after a non-delta bounce are ignored), ``"bsdf"``
 (BSDF sampling only; delta lights are then invisible).
-
-Sample dimensions per bounce (``BOUNCE_DIMENSIONS = 8``, starting after the camera's):
-``0`` light selection, ``1`` BSDF lobe, ``2-3`` point on the light, ``4-5`` BSDF direction,
-``6`` Russian roulette.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import torch
 
-from torchrt.geometry.frame import orthonormal_basis
-from torchrt.geometry.offset import spawn_rays, spawn_rays_to
 from torchrt.integrators.base import ShadingContext
+from torchrt.integrators.path_stages import (
+    bounce_samples,
+    emission,
+    gbuffer,
+    next_event,
+    power_heuristic,
+    scatter,
+    surface_vertex,
+    trace,
+)
+from torchrt.integrators.path_state import PathState
 from torchrt.lights.light_bvh import DEFAULT_SPLIT_THRESHOLD
 from torchrt.lights.lightset import LightSet, check_split_options
 from torchrt.materials.table import MaterialTable
-from torchrt.sampling.samplers import BOUNCE_DIMENSIONS, CAMERA_DIMENSIONS, Sampler
-from torchrt.scene.scene import Scene, SurfaceInteraction
+from torchrt.sampling.samplers import Sampler
+from torchrt.scene.scene import Scene
 
-__all__ = ["DEFAULT_LIGHT_SAMPLER", "STRATEGIES", "PathIntegrator", "PathOptions", "shade_path"]
+__all__ = ["DEFAULT_LIGHT_SAMPLER", "STRATEGIES", "PathIntegrator", "PathOptions", "power_heuristic", "shade_path"]
 
 STRATEGIES = ("mis", "light", "bsdf")
 
@@ -87,46 +87,6 @@ class PathOptions:
             raise ValueError(f"rr_depth must be >= 1, got {self.rr_depth}")
 
 
-@dataclass(frozen=True)
-class _Vertex:
-    """What next-event estimation reads of a path vertex, one row per light sample."""
-
-    p: torch.Tensor
-    ng: torch.Tensor
-    s: torch.Tensor
-    t: torch.Tensor
-    ns: torch.Tensor
-    wo: torch.Tensor
-    beta: torch.Tensor
-    mat: torch.Tensor
-    lane: torch.Tensor
-    smooth: torch.Tensor
-    uv: torch.Tensor | None
-
-
-def _power_heuristic(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    a2, b2 = a * a, b * b
-    return torch.where(a2 + b2 > 0, a2 / (a2 + b2).clamp(min=1e-300), torch.zeros_like(a))
-
-
-def _take(index: torch.Tensor, *tensors: torch.Tensor) -> tuple[torch.Tensor, ...]:
-    """Rows ``index`` of each tensor (``index_select``, several times faster than ``t[index]`` here)."""
-    return tuple(t.index_select(0, index) for t in tensors)
-
-
-def _frame(ns: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    s, t = orthonormal_basis(ns)
-    return s, t
-
-
-def _to_local(v: torch.Tensor, s: torch.Tensor, t: torch.Tensor, n: torch.Tensor) -> torch.Tensor:
-    return torch.stack([(v * s).sum(1), (v * t).sum(1), (v * n).sum(1)], 1)
-
-
-def _to_world(v: torch.Tensor, s: torch.Tensor, t: torch.Tensor, n: torch.Tensor) -> torch.Tensor:
-    return v[:, :1] * s + v[:, 1:2] * t + v[:, 2:] * n
-
-
 def shade_path(
     scene: Scene,
     lights: LightSet,
@@ -155,152 +115,52 @@ def shade_path(
 
     Returns:
         ``color, albedo, normal, depth, position, mesh_id, emission`` (the radiance the first hit
-        emits towards the camera, or the environment seen directly).
+        emits towards the camera, or the environment seen directly), and ``indirect`` with
+        ``options.track_indirect``.
     """
-    num = origin.shape[0]
-    dt, dev = origin.dtype, origin.device
-    radiance = torch.zeros(num, 3, dtype=dt, device=dev)
-    indirect = torch.zeros(num, 3, dtype=dt, device=dev)
-    rough_seen = torch.zeros(num, dtype=torch.bool, device=dev)  # a non-delta bounce happened (regularization)
+    num, dt = origin.shape[0], origin.dtype
+    radiance = torch.zeros(num, 3, dtype=dt, device=origin.device)
+    indirect = torch.zeros_like(radiance)
     regular = options.regularize > 0 and materials.num_regularized > 0
-    lane = torch.arange(num, device=dev)
-    beta = torch.ones(num, 3, dtype=dt, device=dev)
-    prev_p, prev_n = origin, torch.zeros_like(origin)
-    prev_pdf = torch.zeros(num, dtype=dt, device=dev)
-    prev_delta = torch.ones(num, dtype=torch.bool, device=dev)  # camera rays: no MIS
-    o, d = origin, direction
-    pix, idx = pixel, index
-    use_light = options.strategy in ("mis", "light")
-    use_bsdf_hits = options.strategy in ("mis", "bsdf")
+    use_light = options.strategy in ("mis", "light") and lights.count > 0
+    state = PathState.camera(origin, direction, pixel, index)
     gbuf: dict[str, torch.Tensor] = {}
-    textured = materials.has_textures
     depth = 0
-    while lane.numel():
-        hits = scene.trace(o, d)
-        si = scene.interaction(o, d, hits, with_uv=textured)
-        # ---- emission along the ray (MIS against the light sample of the previous vertex)
-        if options.strategy == "light":
-            counted = prev_delta
-        else:
-            counted = torch.ones_like(prev_delta)
-        le_hit, pdf_hit = lights.hit_emission(hits.prim_id, si.p, si.n, d, prev_p, prev_n)
-        le_esc, pdf_esc = (
-            lights.escape_emission(d, prev_p, prev_n)
-            if lights.has_environment
-            else (torch.zeros_like(d), torch.zeros_like(prev_pdf))
-        )
-        le = torch.where(si.valid[:, None], le_hit, le_esc)
-        pdf_l = torch.where(si.valid, pdf_hit, pdf_esc)
-        if use_light and use_bsdf_hits:
-            w = torch.where(prev_delta, torch.ones_like(pdf_l), _power_heuristic(prev_pdf, pdf_l))
-        else:
-            w = torch.ones_like(pdf_l)
-        contrib = beta * le * (w * counted.to(dt))[:, None]
+    while state.size:
+        prim_id, si = trace(scene, state, materials.has_textures)
+        contrib, le = emission(lights, state, prim_id, si, options.strategy)
         if depth == 0:
             # the emission channel is what the colour holds of the first hit's emission: nothing when hidden
-            gbuf = _gbuffer(si, d, origin, forward, materials, torch.zeros_like(le) if options.hide_emitters else le)
+            gbuf = gbuffer(si, state.direction, origin, forward, materials,
+                           torch.zeros_like(le) if options.hide_emitters else le)  # fmt: skip
             if options.hide_emitters:
                 contrib = torch.zeros_like(contrib)
-        elif options.hide_specular_emitters:
-            contrib = torch.where(rough_seen[:, None], contrib, torch.zeros_like(contrib))
-        if depth == 0:  # every lane, in order
-            radiance += contrib
+            radiance += contrib  # every lane, in order
         else:
-            radiance.index_add_(0, lane, contrib)
+            if options.hide_specular_emitters:
+                contrib = torch.where(state.rough_seen[:, None], contrib, torch.zeros_like(contrib))
+            radiance.index_add_(0, state.lane, contrib)
         if depth >= 2:
-            indirect.index_add_(0, lane, contrib)
-        # ---- continue only from surfaces, within the depth budget
+            indirect.index_add_(0, state.lane, contrib)
         alive = si.valid & ((options.max_depth < 0) | (depth + 1 < options.max_depth))
         keep = alive.nonzero().flatten()
         if keep.numel() == 0:
             break
-        lane, beta, pix, idx, d, rough_seen = _take(keep, lane, beta, pix, idx, d, rough_seen)
-        p, ng, ns, shape_id = _take(keep, si.p, si.n, si.ns, si.shape_id)
-        uv = si.uv.index_select(0, keep) if si.uv is not None else None
-        mat = materials.material_of(shape_id)
-        if regular:
-            mat = materials.regularized_id(mat, rough_seen)
-        s, t = _frame(ns)
-        wo = _to_local(-d, s, t, ns)
-        dim = CAMERA_DIMENSIONS + depth * BOUNCE_DIMENSIONS
-        u = sampler.get_pairs(pix, idx, dim, 4).to(dt)
-        u_sel_lobe, u_light, u_bsdf, u_rr = u[:, 0:2], u[:, 2:4], u[:, 4:6], u[:, 6]
-        # ---- next-event estimation
-        if use_light and lights.count:
-            smooth = materials.delta_only(mat)
-            if lights.split_lights > 1:
-                # several light samples per vertex (the light BVH's split cut); rows of the vertex by owner
-                ls, owner = lights.sample_li_split(p, ns, u_sel_lobe[:, 0], u_light)
-                at = _Vertex(*_take(owner, p, ng, s, t, ns, wo, beta, mat, lane, smooth),
-                             uv.index_select(0, owner) if uv is not None else None)  # fmt: skip
-            else:
-                ls = lights.sample_li(p, ns, u_sel_lobe[:, 0], u_light)
-                at = _Vertex(p, ng, s, t, ns, wo, beta, mat, lane, smooth, uv)
-            wl = _to_local(ls.wi, at.s, at.t, at.ns)
-            f, pdf_b = materials.eval_pdf(at.mat, at.wo, wl, with_pdf=use_bsdf_hits, uv=at.uv)
-            ok = ls.valid & ~at.smooth & (f > 0).any(1)
-            if pdf_b is None:
-                pdf_b = torch.zeros_like(ls.pdf)
-            w_l = torch.where(ls.delta, torch.ones_like(ls.pdf), _power_heuristic(ls.pdf, pdf_b))
-            nee = at.beta * f * ls.radiance * (w_l / ls.pdf.clamp(min=1e-30))[:, None]
-            test = ok.nonzero().flatten()
-            if test.numel():
-                pf, nf = at.p.index_select(0, test), at.ng.index_select(0, test)
-                so, sd, t_max = spawn_rays_to(pf, nf, ls.point.index_select(0, test))
-                so_inf, sd_inf = spawn_rays(pf, nf, ls.wi.index_select(0, test))
-                fin = ls.finite.index_select(0, test)
-                so = torch.where(fin[:, None], so, so_inf)
-                sd = torch.where(fin[:, None], sd, sd_inf)
-                t_max = torch.where(fin, t_max, torch.full_like(t_max, math.inf))
-                blocked = scene.occluded(so, sd, t_max)
-                vis = (~blocked).to(dt)[:, None]
-                nee_vis = torch.nan_to_num(nee.index_select(0, test) * vis, nan=0.0, posinf=0.0)
-                radiance.index_add_(0, at.lane.index_select(0, test), nee_vis)
-                if depth >= 1:
-                    indirect.index_add_(0, at.lane.index_select(0, test), nee_vis)
-        # ---- BSDF sampling
-        bs = materials.sample(mat, wo, u_sel_lobe[:, 1], u_bsdf, uv)
-        beta = beta * bs.weight
-        wi = _to_world(bs.wi, s, t, ns)
-        live = bs.valid & (beta > 0).any(1)
-        if depth + 1 >= options.rr_depth:
-            q = beta.amax(1).clamp(max=0.95)
-            survive = u_rr < q
-            beta = beta / q.clamp(min=1e-30)[:, None]
-            live = live & survive
-        rough_seen = rough_seen | ~bs.delta
-        keep = live.nonzero().flatten()
-        lane, beta, pix, idx, rough_seen = _take(keep, lane, beta, pix, idx, rough_seen)
-        prev_p, ng, wi, prev_n, prev_pdf, prev_delta = _take(keep, p, ng, wi, ns, bs.pdf, bs.delta)
-        o, d = spawn_rays(prev_p, ng, wi)
+        state, vertex = surface_vertex(state, si, materials, keep, regular)
+        u = bounce_samples(sampler, state, depth, dt)
+        if use_light:
+            nee = next_event(scene, lights, materials, state, vertex, u, options.strategy == "mis")
+            lanes = state.lane.index_select(0, nee.row)
+            radiance.index_add_(0, lanes, nee.contribution)
+            if depth >= 1:
+                indirect.index_add_(0, lanes, nee.contribution)
+        state = scatter(materials, state, vertex, u, depth + 1 >= options.rr_depth)
         depth += 1
     radiance = torch.nan_to_num(radiance, nan=0.0, posinf=0.0, neginf=0.0)
     out = {"color": radiance, **gbuf}
     if options.track_indirect:
         out["indirect"] = torch.nan_to_num(indirect, nan=0.0, posinf=0.0, neginf=0.0)
     return out
-
-
-def _gbuffer(
-    si: SurfaceInteraction,
-    direction: torch.Tensor,
-    origin: torch.Tensor,
-    forward: torch.Tensor,
-    materials: MaterialTable,
-    emission: torch.Tensor,
-) -> dict[str, torch.Tensor]:
-    valid = si.valid[:, None]
-    n = torch.where(((si.ns * direction).sum(1, keepdim=True) > 0), -si.ns, si.ns)
-    depth = ((si.p - origin) * forward).sum(1, keepdim=True)
-    mat = materials.material_of(si.shape_id)
-    return {
-        "albedo": materials.albedo(mat, si.uv).to(origin.dtype),
-        "normal": torch.where(valid, n, torch.zeros_like(n)),
-        "depth": torch.where(valid, depth, torch.full_like(depth, math.inf)),
-        "position": si.p,
-        "mesh_id": si.shape_id[:, None].to(origin.dtype),
-        "emission": torch.nan_to_num(emission, nan=0.0, posinf=0.0),
-    }
 
 
 #: Default light selection of the path tracers.

@@ -336,45 +336,42 @@ class LightSet:
             every = counts[k + 1] == num  # one kind for the whole batch: sampled in place
             idx = None if every else (kind == k).nonzero().flatten()
             pi, ui, li = (p, u, local) if idx is None else (p[idx], u[idx], local[idx])
-            ok, r, pd, s_wi, pt, nl = self._sample_kind(k, pi, ui, li)
+            s = self._sample_kind(k, pi, ui, li)
             if idx is None:
-                wi, rad, point, normal = s_wi, r.to(dt), pt, nl
-                pdf, valid = torch.where(ok, pd, torch.zeros_like(pd)).to(dt), ok
-                delta = torch.full_like(valid, k in (_POINT, _DIR))
-                finite = torch.full_like(valid, k not in (_INF, _DIR))
+                wi, rad, point, normal = s.wi, s.radiance.to(dt), s.point, s.normal
+                pdf, valid = torch.where(s.valid, s.pdf, torch.zeros_like(s.pdf)).to(dt), s.valid
+                delta, finite = s.delta, s.finite
                 continue
-            wi[idx], rad[idx], point[idx], normal[idx] = s_wi, r.to(dt), pt, nl
-            pdf[idx], valid[idx] = torch.where(ok, pd, torch.zeros_like(pd)).to(dt), ok
-            if k in (_POINT, _DIR):
-                delta[idx] = True
-            if k in (_INF, _DIR):
-                finite[idx] = False
+            wi[idx], rad[idx], point[idx], normal[idx] = s.wi, s.radiance.to(dt), s.point, s.normal
+            pdf[idx], valid[idx] = torch.where(s.valid, s.pdf, torch.zeros_like(s.pdf)).to(dt), s.valid
+            delta[idx], finite[idx] = s.delta, s.finite
         pdf = pdf * pmf
         valid = valid & (pdf > 0) & torch.isfinite(rad).all(1)
         rad = torch.where(valid[:, None], rad, torch.zeros_like(rad))
         return LightSetSample(wi, rad, torch.where(valid, pdf, torch.zeros_like(pdf)), delta & valid, point, normal,
                               finite, valid)  # fmt: skip
 
-    def _sample_kind(
-        self, k: int, p: torch.Tensor, u: torch.Tensor, local: torch.Tensor
-    ) -> tuple[torch.Tensor, ...]:
+    def _sample_kind(self, k: int, p: torch.Tensor, u: torch.Tensor, local: torch.Tensor) -> LightSetSample:
         """Sample lights of one kind ``k`` (index ``local`` within it) from points ``p``.
 
-        Returns:
-            ``(valid, radiance, pdf, wi, point, normal)``; the pdf per unit solid angle at ``p``,
-            without the selection probability.
+        The record's pdf is per unit solid angle at ``p``, without the selection probability, and
+        is not yet zeroed where the sample is invalid.
         """
+        n = p.shape[0]
+        ones = torch.ones(n, dtype=torch.bool, device=p.device)
         if k == _TRI:
             t = self.tri.index_select(0, local)
             s = triangle_area_sample(p, t[:, 0], t[:, 1], t[:, 2], u)
             front = (s.normal * -s.wi).sum(1) > 0  # one-sided: the back emits nothing
-            return s.valid & front, self.tri_radiance.index_select(0, local), s.pdf, s.wi, s.point, s.normal
+            return LightSetSample(s.wi, self.tri_radiance.index_select(0, local), s.pdf, ~ones, s.point, s.normal,
+                                  ones, s.valid & front)  # fmt: skip
         if k == _SPH:
             c, rr = self.sph_center.index_select(0, local), self.sph_radius.index_select(0, local)
             fn = sphere_cone_sample if self.sphere_sampling == "cone" else sphere_area_sample
             s = fn(p, c, rr, u)
             front = (s.normal * -s.wi).sum(1) > 0
-            return s.valid & front, self.sph_radiance.index_select(0, local), s.pdf, s.wi, s.point, s.normal
+            return LightSetSample(s.wi, self.sph_radiance.index_select(0, local), s.pdf, ~ones, s.point, s.normal,
+                                  ones, s.valid & front)  # fmt: skip
         if k == _POINT:
             pos = self.pt_position.index_select(0, local)
             d = pos - p
@@ -386,16 +383,18 @@ class LightSet:
                 self.pt_beam.index_select(0, local),
             )
             r = self.pt_intensity.index_select(0, local) * (falloff / dist2.clamp(min=1e-30))[:, None]
-            return (dist2 > 0) & (falloff > 0), r, torch.ones_like(dist2), wi, pos, torch.zeros_like(p)
+            return LightSetSample(wi, r, torch.ones_like(dist2), ones, pos, torch.zeros_like(p), ones,
+                                  (dist2 > 0) & (falloff > 0))  # fmt: skip
         if k == _DIR:
             wi = -self.dir_direction.index_select(0, local).expand_as(p)
             r = self.dir_irradiance.index_select(0, local).expand_as(p)
-            return torch.ones_like(p[:, 0], dtype=torch.bool), r, torch.ones_like(p[:, 0]), wi, torch.zeros_like(p), \
-                torch.zeros_like(p)
-        r, pd, wi = self._sample_env(local, u)
-        return pd > 0, r, pd, wi, torch.zeros_like(p), torch.zeros_like(p)
+            return LightSetSample(wi, r, torch.ones_like(p[:, 0]), ones, torch.zeros_like(p), torch.zeros_like(p),
+                                  ~ones, ones)  # fmt: skip
+        wi, r, pd = self._sample_env(local, u)
+        return LightSetSample(wi, r, pd, ~ones, torch.zeros_like(p), torch.zeros_like(p), ~ones, pd > 0)
 
     def _sample_env(self, local: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(wi, radiance, pdf)`` of the environments ``local`` (N,), as :meth:`EnvironmentMap.sample` orders them."""
         wi = torch.zeros(len(local), 3, dtype=u.dtype, device=u.device)
         rad = torch.zeros_like(wi)
         pdf = torch.zeros_like(wi[:, 0])
@@ -404,7 +403,7 @@ class LightSet:
             if idx.numel():
                 w, r, pd = env.sample(u[idx])
                 wi[idx], rad[idx], pdf[idx] = w.to(wi.dtype), r.to(wi.dtype), pd.to(wi.dtype)
-        return rad, pdf, wi
+        return wi, rad, pdf
 
     # ------------------------------------------------------------------ scoring hits
     def hit_emission(

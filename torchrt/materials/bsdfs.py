@@ -2,8 +2,9 @@
 
 Conventions (Mitsuba 3): directions point away from the surface, +z is the shading normal;
 ``eval`` returns the BSDF times the foreshortening ``|cos theta_i|``; ``pdf`` is per unit solid
-angle of ``wi``; ``sample`` returns ``(wi, weight = eval / pdf, pdf, valid)`` with weight 0 and
-pdf 0 where sampling fails. Colours are (N,3) or (3,) tensors.
+angle of ``wi``; ``sample`` returns a :class:`~torchrt.materials.record.BSDFSample` (``weight =
+eval / pdf``, weight 0 and pdf 0 where sampling fails, ``delta`` False: these lobes are not
+deltas). Colours are (N,3) or (3,) tensors.
 
 References:
     pbrt-v4 ``DiffuseBxDF`` and ``ConductorBxDF`` (``src/pbrt/bxdfs.h``); Mitsuba 3
@@ -17,6 +18,7 @@ import math
 import torch
 
 from torchrt.materials.microfacet import microfacet_d, microfacet_g1, normal_pdf, sample_normal
+from torchrt.materials.record import BSDFSample
 from torchrt.sampling.warps import square_to_cosine_hemisphere, square_to_cosine_hemisphere_pdf
 
 __all__ = [
@@ -45,15 +47,13 @@ def diffuse_pdf(wo: torch.Tensor, wi: torch.Tensor) -> torch.Tensor:
     return torch.where(_same_side(wo, wi), square_to_cosine_hemisphere_pdf(wi), torch.zeros_like(wi[:, 2]))
 
 
-def diffuse_sample(
-    reflectance: torch.Tensor, wo: torch.Tensor, u: torch.Tensor
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+def diffuse_sample(reflectance: torch.Tensor, wo: torch.Tensor, u: torch.Tensor) -> BSDFSample:
     """Cosine-weighted ``wi``; weight ``R`` (the cosine and 1/pi cancel against the pdf)."""
     wi = square_to_cosine_hemisphere(u)
     pdf = diffuse_pdf(wo, wi)
     valid = pdf > 0
     weight = torch.where(valid[:, None], reflectance.expand(wo.shape[0], 3), torch.zeros(1, dtype=wo.dtype))
-    return wi, weight, pdf, valid
+    return BSDFSample(wi, weight, pdf, valid, torch.zeros_like(valid))
 
 
 def conductor_fresnel(cos_i: torch.Tensor, eta: torch.Tensor, k: torch.Tensor) -> torch.Tensor:
@@ -124,7 +124,7 @@ def rough_conductor_sample(
     k: torch.Tensor | None = None,
     distribution: str = "ggx",
     visible: bool = True,
-) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+) -> BSDFSample:
     """Reflect ``wo`` about a sampled normal (visible from ``wo``, or by ``D cos`` when not ``visible``).
 
     ``valid`` is False where the reflection goes below the surface.
@@ -135,4 +135,4 @@ def rough_conductor_sample(
     valid = (pdf > 0) & _same_side(wo, wi)
     f = rough_conductor_eval(alpha, wo, wi, eta, k, distribution)
     weight = torch.where(valid[:, None], f / pdf.clamp(min=1e-30)[:, None], torch.zeros_like(f))
-    return wi, weight, torch.where(valid, pdf, torch.zeros_like(pdf)), valid
+    return BSDFSample(wi, weight, torch.where(valid, pdf, torch.zeros_like(pdf)), valid, torch.zeros_like(valid))

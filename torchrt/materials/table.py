@@ -51,13 +51,6 @@ class _Bsdf:
     delta_only: bool
 
 
-def _as_sample(result: Any, n: int, device: torch.device) -> BSDFSample:
-    if isinstance(result, BSDFSample) or len(result) == 5:
-        return BSDFSample(*result)
-    wi, weight, pdf, valid = result
-    return BSDFSample(wi, weight, pdf, valid, torch.zeros(n, dtype=torch.bool, device=device))
-
-
 def _zeros3(wo: torch.Tensor, *_: Any) -> torch.Tensor:
     return torch.zeros_like(wo)
 
@@ -100,7 +93,7 @@ def _diffuse(spec: MaterialSpec) -> _Bsdf:
     return _Bsdf(
         lambda wo, wi, c: diffuse_eval(c["reflectance"].to(wo), wo, wi),
         lambda wo, wi, c: diffuse_pdf(wo, wi),
-        lambda wo, ul, u, c: _as_sample(diffuse_sample(c["reflectance"].to(wo), wo, u), wo.shape[0], wo.device),
+        lambda wo, ul, u, c: diffuse_sample(c["reflectance"].to(wo), wo, u),
         False,
     )
 
@@ -118,7 +111,6 @@ def _rough_conductor(spec: MaterialSpec) -> _Bsdf:
 
     def sample(wo: torch.Tensor, ul: torch.Tensor, u: torch.Tensor, c: Colours) -> BSDFSample:
         s = rough_conductor_sample(alpha(c, wo), wo, u, _opt(c, "eta", wo), _opt(c, "k", wo), dist, vis)
-        s = _as_sample(s, wo.shape[0], wo.device)
         return s._replace(weight=s.weight * c["specular_reflectance"].to(wo))
 
     return _Bsdf(eval_, lambda wo, wi, c: rough_conductor_pdf(alpha(c, wo), wo, wi, dist, vis), sample, False)
@@ -136,16 +128,14 @@ def _from_module(spec: MaterialSpec) -> _Bsdf:
     if spec.type == "dielectric":
 
         def sample(wo: torch.Tensor, ul: torch.Tensor, u: torch.Tensor, c: Colours) -> BSDFSample:
-            return _as_sample(dielectric.dielectric_sample(eta, wo, ul), len(wo), wo.device)
+            return dielectric.dielectric_sample(eta, wo, ul)
 
         return _Bsdf(_zeros3, _zeros1, sample, True)
     if spec.type == "roughdielectric":
         return _Bsdf(
             lambda wo, wi, c: dielectric.rough_dielectric_eval(alpha_of(c, wo), eta, wo, wi, dist),
             lambda wo, wi, c: dielectric.rough_dielectric_pdf(alpha_of(c, wo), eta, wo, wi, dist, vis),
-            lambda wo, ul, u, c: _as_sample(
-                dielectric.rough_dielectric_sample(alpha_of(c, wo), eta, wo, ul, u, dist, vis), len(wo), wo.device
-            ),
+            lambda wo, ul, u, c: dielectric.rough_dielectric_sample(alpha_of(c, wo), eta, wo, ul, u, dist, vis),
             False,
         )
 
@@ -158,15 +148,13 @@ def _from_module(spec: MaterialSpec) -> _Bsdf:
         return _Bsdf(
             lambda wo, wi, c: plastic.plastic_eval(r(c, wo), eta, wo, wi),
             lambda wo, wi, c: plastic.plastic_pdf(r(c, wo), eta, wo, wi),
-            lambda wo, ul, u, c: _as_sample(plastic.plastic_sample(r(c, wo), eta, wo, ul, u), len(wo), wo.device),
+            lambda wo, ul, u, c: plastic.plastic_sample(r(c, wo), eta, wo, ul, u),
             False,
         )
     return _Bsdf(
         lambda wo, wi, c: plastic.rough_plastic_eval(r(c, wo), alpha, eta, wo, wi, dist),
         lambda wo, wi, c: plastic.rough_plastic_pdf(r(c, wo), alpha, eta, wo, wi, dist, vis),
-        lambda wo, ul, u, c: _as_sample(
-            plastic.rough_plastic_sample(r(c, wo), alpha, eta, wo, ul, u, dist, vis), len(wo), wo.device
-        ),
+        lambda wo, ul, u, c: plastic.rough_plastic_sample(r(c, wo), alpha, eta, wo, ul, u, dist, vis),
         False,
     )
 

@@ -24,7 +24,7 @@ from torchrt.materials.record import BSDFSample
 from torchrt.materials.textures import eval_texture, eval_texture_1
 from torchrt.scene.specs import MaterialSpec, TextureSpec, parse_material
 
-__all__ = ["BSDFSample", "MaterialTable"]
+__all__ = ["BSDFSample", "MaterialTable", "albedo_texture"]
 
 DEFAULT_SPEC = parse_material({"type": "diffuse", "reflectance": 0.5}, "default material")
 #: What an emitting shape without a material gets (Mitsuba 3's ``Shape``: a diffuse BSDF of
@@ -216,14 +216,14 @@ def _eval_textures(textures: dict[str, TextureSpec], uv: torch.Tensor) -> Colour
     }
 
 
-def _albedo_texture(spec: MaterialSpec) -> tuple[TextureSpec, torch.Tensor] | None:
+def albedo_texture(spec: MaterialSpec) -> tuple[TextureSpec, torch.Tensor] | None:
     """The texture that colours a material's G-buffer albedo, and the factor it is multiplied by.
 
     Diffuse ``reflectance`` and plastic ``diffuse_reflectance`` as they are; a conductor's
     ``specular_reflectance`` times its normal-incidence Fresnel reflectance.
     """
     if spec.type == "twosided":
-        return _albedo_texture(spec.params["bsdf"])
+        return albedo_texture(spec.params["bsdf"])
     for name in ("reflectance", "diffuse_reflectance", "specular_reflectance"):
         tex = spec.params.get(name)
         if isinstance(tex, TextureSpec):
@@ -379,7 +379,7 @@ class MaterialTable:
         a = self._albedo.index_select(0, safe)
         if uv is not None and bool(self._textured.any()):
             for m in self._textured.nonzero().flatten().tolist():
-                found = _albedo_texture(self.specs[m])
+                found = albedo_texture(self.specs[m])
                 lanes = (mat == m).nonzero().flatten() if found is not None else None
                 if lanes is not None and lanes.numel():
                     tex, factor = found  # type: ignore[misc]

@@ -6,6 +6,10 @@ each package keeps its C++ beside its Python (``geometry/csrc``, ``lights/csrc``
 library links them, so that the path tracer's kernel calls the ray traversal and the light BVH
 directly.
 
+The per-lane shading code (samplers, surfaces, materials, lights) lives in headers so that the path
+tracer's kernel (``integrators/csrc/path.cpp``) and each package's own entry points (``*.cpp`` beside
+them, for the staged path and the tests) inline the same functions.
+
 ``-ffp-contract=off`` is part of the kernels' exactness contract (no fused multiply-add, so every
 rounding is the one the source spells, on every instruction set); ``-ffast-math`` must never be
 added. ``-fno-trapping-math`` and ``-fno-math-errno`` change no result; they let the compiler turn
@@ -18,12 +22,25 @@ SOURCES = [
     "native/csrc/pool.cpp",
     "geometry/csrc/rays.cpp",
     "lights/csrc/light_bvh.cpp",
+    "sampling/csrc/samplers.cpp",
+    "scene/csrc/interaction.cpp",
+    "materials/csrc/bsdf.cpp",
+    "lights/csrc/lights.cpp",
+    "integrators/csrc/path.cpp",
 ]
 HEADERS = [
     "native/csrc/shared.h",
+    "native/csrc/trt_math.h",
+    "geometry/csrc/rays.h",
     "lights/csrc/light_bvh.h",
+    "lights/csrc/lights.h",
+    "sampling/csrc/samplers.h",
+    "scene/csrc/interaction.h",
+    "materials/csrc/bsdf.h",
 ]
-INCLUDE_DIRS = ["native/csrc", "lights/csrc"]
+INCLUDE_DIRS = [
+    "native/csrc", "geometry/csrc", "lights/csrc", "sampling/csrc", "scene/csrc", "materials/csrc",
+]  # fmt: skip
 COMPILE_ARGS = [
     "-O3", "-std=c++17", "-ffp-contract=off", "-fno-math-errno", "-fno-trapping-math", "-fvisibility=hidden",
 ]  # fmt: skip

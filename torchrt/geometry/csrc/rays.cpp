@@ -26,6 +26,7 @@
 #include <functional>
 #include <vector>
 
+#include "rays.h"
 #include "shared.h"
 
 #if defined(__SSE__)
@@ -1123,6 +1124,42 @@ void trace(const void* nodes, int width, int32_t root, const float* root_box, co
 }
 
 }  // namespace
+
+namespace trt {
+namespace rays {
+
+void trace_batch(const TrtAccel& a, const float* origin, const float* direction, const float* tmin,
+                 int64_t tmin_stride, const float* tmax, int64_t tmax_stride, int64_t n, bool any, float* t,
+                 int64_t* id, float* uv, uint8_t* occ) {
+  if (n <= 0) return;
+  if (a.num_prims == 0) {  // an empty scene: every ray misses
+    for (int64_t i = 0; i < n; ++i) {
+      if (any) {
+        occ[i] = 0;
+      } else {
+        t[i] = INFINITY, id[i] = -1, uv[2 * i] = 0.0f, uv[2 * i + 1] = 0.0f;
+      }
+    }
+    return;
+  }
+  const Scene s{a.nodes,         a.width,         a.root,          a.root_box,     a.prims,           a.kind,
+                a.ids,           a.has_spheres != 0, a.stack_size, a.interleave,   a.near_first != 0};
+  const Rays rays{origin, direction, tmin, tmax, tmin_stride, tmax_stride};
+  if (any) {
+    if (s.has_spheres) {
+      dispatch_width<true, true>(s, rays, 0, n, t, id, uv, occ);
+    } else {
+      dispatch_width<true, false>(s, rays, 0, n, t, id, uv, occ);
+    }
+  } else if (s.has_spheres) {
+    dispatch_width<false, true>(s, rays, 0, n, t, id, uv, occ);
+  } else {
+    dispatch_width<false, false>(s, rays, 0, n, t, id, uv, occ);
+  }
+}
+
+}  // namespace rays
+}  // namespace trt
 
 // Closest hit (any_hit == 0: t, prim id, uv) or occlusion (any_hit == 1: occ) of N rays; t_min and
 // t_max hold N values, or one (stride 0) shared by every ray. `interleave` rays are in flight per

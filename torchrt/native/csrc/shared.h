@@ -39,6 +39,15 @@ void set_error(const std::string& message);
 // exception thrown by fn on any thread stops the remaining chunks and is rethrown to the caller.
 void parallel_for(int64_t chunks, int threads, const std::function<void(int64_t)>& fn);
 
+// fn(begin, end) over [0, count) in chunks of 256 lanes on up to `threads` threads.
+inline void parallel_lanes(int64_t count, int threads, const std::function<void(int64_t, int64_t)>& fn) {
+  const int64_t chunk = 256;
+  const int64_t chunks = (count + chunk - 1) / chunk;
+  parallel_for(chunks, count >= 2 * chunk ? threads : 1, [&](int64_t c) {
+    fn(c * chunk, count < (c + 1) * chunk ? count : (c + 1) * chunk);
+  });
+}
+
 // Throws std::invalid_argument naming `what` unless `ok` (the checks that guard every raw pointer
 // and size before it is used; the Python wrappers check first, these are the last line).
 inline void require(bool ok, const char* what) {

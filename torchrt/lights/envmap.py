@@ -261,6 +261,16 @@ class EnvironmentMap:
         """``(H, W)`` of the image."""
         return (self.image.shape[0], self.image.shape[1])
 
+    @property
+    def texels(self) -> torch.Tensor:
+        """(H (W+1), 3) the image with its first column repeated at the end (what the bilinear lookup reads)."""
+        return self._texels
+
+    @property
+    def row_cosines(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(cos theta (H,), cos theta extent of each row of cells (H-1,))`` in float64."""
+        return self._cos, self._dcos
+
     # ------------------------------------------------------------------------------------ mapping
     def _to_local(self, d: torch.Tensor) -> torch.Tensor:
         d = torch.nn.functional.normalize(d.to(self.image.dtype), dim=1)

@@ -203,16 +203,20 @@ class LightSet:
         return out
 
     # ------------------------------------------------------------------ construction
-    def _areas(self) -> torch.Tensor:
-        e1, e2 = self.tri[:, 1] - self.tri[:, 0], self.tri[:, 2] - self.tri[:, 0]
-        return 0.5 * torch.linalg.cross(e1, e2).norm(dim=1)
+    def triangle_areas(self) -> torch.Tensor:
+        """(T,) areas of the emissive triangles (computed once; every hit on one needs it for the pdf)."""
+        areas = self.__dict__.get("_tri_area")
+        if areas is None:
+            e1, e2 = self.tri[:, 1] - self.tri[:, 0], self.tri[:, 2] - self.tri[:, 0]
+            areas = self.__dict__["_tri_area"] = 0.5 * torch.linalg.cross(e1, e2).norm(dim=1)
+        return areas
 
     def powers(self) -> torch.Tensor:
         """(K,) emitted power per light (of the luminance).
 
         ``pi A L`` for one-sided area lights, ``4 pi I`` for points, an environment's ``power(scene radius)``.
         """
-        tri = math.pi * self._areas() * luminance(self.tri_radiance)
+        tri = math.pi * self.triangle_areas() * luminance(self.tri_radiance)
         sph = math.pi * 4 * math.pi * self.sph_radius**2 * luminance(self.sph_radiance)
         # pbrt-v4's SpotLight::Phi: the full cone to the beam, half of the ramp beyond (4 pi for points).
         cos_c, cos_b = torch.cos(self.pt_cutoff), torch.cos(self.pt_beam)
@@ -446,7 +450,7 @@ class LightSet:
         if bool(tri.any()):
             li = local[tri]
             rad[tri] = self.tri_radiance[li]
-            area = self._areas()[li].clamp(min=1e-30)
+            area = self.triangle_areas()[li].clamp(min=1e-30)
             pdf_dir[tri] = dist2[tri] / (cos_l[tri] * area)
         sph = (kind == _SPH) & front
         if bool(sph.any()):

@@ -167,48 +167,50 @@ class NativeMaterials:
         return rec
 
     # ------------------------------------------------------------------------------------ queries
-    def _check(self, mat: torch.Tensor, *vectors: tuple[str, torch.Tensor | None, int]) -> list[torch.Tensor | None]:
-        n = mat.shape[0] if mat.ndim == 1 else -1
-        if n < 0 or mat.device.type != "cpu":
+    @staticmethod
+    def _ids(mat: torch.Tensor) -> torch.Tensor:
+        if mat.ndim != 1 or mat.device.type != "cpu":
             raise ValueError(f"native materials need (N,) CPU material ids, got {tuple(mat.shape)} on {mat.device}")
-        out: list[torch.Tensor | None] = [mat.to(torch.int64).contiguous()]
-        for name, t, width in vectors:
-            if t is None:
-                out.append(None)
-                continue
-            shape = (n, width) if width else (n,)
-            if tuple(t.shape) != shape or t.device.type != "cpu" or not t.is_floating_point():
-                raise ValueError(f"native materials: {name} must be a {shape} CPU float tensor, got "
-                                 f"{tuple(t.shape)} {t.dtype} on {t.device}")  # fmt: skip
-            out.append(t.to(torch.float32).contiguous())
-        return out
+        return mat.to(torch.int64).contiguous()
+
+    @staticmethod
+    def _vector(name: str, t: torch.Tensor, n: int, width: int) -> torch.Tensor:
+        shape = (n, width) if width else (n,)
+        if tuple(t.shape) != shape or t.device.type != "cpu" or not t.is_floating_point():
+            raise ValueError(f"native materials: {name} must be a {shape} CPU float tensor, got "
+                             f"{tuple(t.shape)} {t.dtype} on {t.device}")  # fmt: skip
+        return t.to(torch.float32).contiguous()
 
     def eval_pdf(
         self, mat: torch.Tensor, wo: torch.Tensor, wi: torch.Tensor, with_pdf: bool = True,
         uv: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor | None]:  # fmt: skip
         """:meth:`MaterialTable.eval_pdf`: ``f cos`` (N,3) and (with ``with_pdf``) the pdf (N,) per unit solid angle."""
-        m, wo_c, wi_c, uv_c = self._check(mat, ("wo", wo, 3), ("wi", wi, 3), ("uv", uv, 2))
-        n = m.shape[0]  # type: ignore[union-attr]
-        f = torch.empty(n, 3)
-        pdf = torch.empty(n)
+        m = self._ids(mat)
+        n = m.shape[0]
+        wo_c, wi_c = self._vector("wo", wo, n, 3), self._vector("wi", wi, n, 3)
+        uv_c = None if uv is None else self._vector("uv", uv, n, 2)
+        f, pdf = torch.empty(n, 3), torch.empty(n)
         fn = function("trt_bsdf_eval_pdf", [_P, ctypes.c_int64, _P, _P, _P, _P, _P, _P, ctypes.c_int])
         if n:
-            call(fn, ctypes.byref(self.record), n, m.data_ptr(), wo_c.data_ptr(), wi_c.data_ptr(),  # type: ignore[union-attr]
-                 uv_c.data_ptr() if uv_c is not None else None, f.data_ptr(), pdf.data_ptr(), torch.get_num_threads())  # fmt: skip
+            call(fn, ctypes.byref(self.record), n, m.data_ptr(), wo_c.data_ptr(), wi_c.data_ptr(),
+                 uv_c.data_ptr() if uv_c is not None else None, f.data_ptr(), pdf.data_ptr(),
+                 torch.get_num_threads())  # fmt: skip
         return f.to(wo.dtype), (pdf.to(wo.dtype) if with_pdf else None)
 
     def sample(
         self, mat: torch.Tensor, wo: torch.Tensor, u_lobe: torch.Tensor, u: torch.Tensor, uv: torch.Tensor | None = None
     ) -> BSDFSample:
         """:meth:`MaterialTable.sample`: a direction per lane in the local frame, with its weight and pdf."""
-        m, wo_c, ul_c, u_c, uv_c = self._check(mat, ("wo", wo, 3), ("u_lobe", u_lobe, 0), ("u", u, 2), ("uv", uv, 2))
-        n = m.shape[0]  # type: ignore[union-attr]
+        m = self._ids(mat)
+        n = m.shape[0]
+        wo_c, ul_c, u_c = self._vector("wo", wo, n, 3), self._vector("u_lobe", u_lobe, n, 0), self._vector("u", u, n, 2)
+        uv_c = None if uv is None else self._vector("uv", uv, n, 2)
         wi, weight, pdf = torch.empty(n, 3), torch.empty(n, 3), torch.empty(n)
         valid, delta = torch.empty(n, dtype=torch.uint8), torch.empty(n, dtype=torch.uint8)
         fn = function("trt_bsdf_sample", [_P, ctypes.c_int64, _P, _P, _P, _P, _P, _P, _P, _P, _P, _P, ctypes.c_int])
         if n:
-            call(fn, ctypes.byref(self.record), n, m.data_ptr(), wo_c.data_ptr(), ul_c.data_ptr(), u_c.data_ptr(),  # type: ignore[union-attr]
+            call(fn, ctypes.byref(self.record), n, m.data_ptr(), wo_c.data_ptr(), ul_c.data_ptr(), u_c.data_ptr(),
                  uv_c.data_ptr() if uv_c is not None else None, wi.data_ptr(), weight.data_ptr(), pdf.data_ptr(),
                  valid.data_ptr(), delta.data_ptr(), torch.get_num_threads())  # fmt: skip
         dt = wo.dtype
@@ -216,11 +218,12 @@ class NativeMaterials:
 
     def albedo(self, mat: torch.Tensor, uv: torch.Tensor | None = None) -> torch.Tensor:
         """:meth:`MaterialTable.albedo`: (N,3) G-buffer albedo (textures at ``uv``, or their means without)."""
-        m, uv_c = self._check(mat, ("uv", uv, 2))
-        n = m.shape[0]  # type: ignore[union-attr]
+        m = self._ids(mat)
+        n = m.shape[0]
+        uv_c = None if uv is None else self._vector("uv", uv, n, 2)
         out = torch.empty(n, 3)
         fn = function("trt_bsdf_albedo", [_P, ctypes.c_int64, _P, _P, _P, ctypes.c_int])
         if n:
-            call(fn, ctypes.byref(self.record), n, m.data_ptr(), uv_c.data_ptr() if uv_c is not None else None,  # type: ignore[union-attr]
+            call(fn, ctypes.byref(self.record), n, m.data_ptr(), uv_c.data_ptr() if uv_c is not None else None,
                  out.data_ptr(), torch.get_num_threads())  # fmt: skip
         return out

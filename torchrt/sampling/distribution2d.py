@@ -133,6 +133,11 @@ class PiecewiseConstant2D:
         self._flat = (self.conditional_cdf + rows[:, None]).reshape(-1).contiguous()
 
     @property
+    def offset_cdf(self) -> torch.Tensor:
+        """(H (W+1),) float64: row ``r``'s conditional CDF plus ``r``, flattened (what sampling searches)."""
+        return self._flat
+
+    @property
     def shape(self) -> tuple[int, int]:
         """``(H, W)``: rows (along ``v``) and columns (along ``u``)."""
         return (self.func.shape[0], self.func.shape[1])

@@ -24,7 +24,7 @@ from torchrt.native import call, function, library
 if TYPE_CHECKING:
     from torchrt.lights.light_bvh.tree import LightBVH
 
-__all__ = ["descend", "leaf_pmf", "sample_split_tree", "split_cut", "split_pmf_tree", "usable"]
+__all__ = ["descend", "leaf_pmf", "sample_split_tree", "split_cut", "split_pmf_tree", "tree_record", "usable"]
 
 F64 = torch.float64
 
@@ -52,7 +52,7 @@ def _c(t: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
     return t.to(dtype).contiguous()
 
 
-def _tree(bvh: LightBVH) -> tuple[_Tree, list[torch.Tensor]]:
+def tree_record(bvh: LightBVH) -> tuple[_Tree, list[torch.Tensor]]:
     """The tree record and the tensors it points into (kept alive by the caller for the call)."""
     keep = [_c(bvh.feat, F64), _c(bvh.child, torch.int64), _c(bvh.parent, torch.int64), _c(bvh.power_mean, F64),
             _c(bvh.power_var, F64)]  # fmt: skip
@@ -101,7 +101,7 @@ def descend(
     bvh: LightBVH, start: torch.Tensor | None, p: torch.Tensor, n: torch.Tensor, u: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """One stochastic descent per lane from ``start`` (N,) nodes (None: the root): ``(leaf, pmf)``."""
-    rec, keep = _tree(bvh)
+    rec, keep = tree_record(bvh)
     p, n, num = _points(p, n)
     if u.shape != (num,):
         raise ValueError(f"light BVH descent: want ({num},) uniforms, got {tuple(u.shape)}")
@@ -121,7 +121,7 @@ def descend(
 
 def leaf_pmf(bvh: LightBVH, node: torch.Tensor, p: torch.Tensor, n: torch.Tensor) -> torch.Tensor:
     """Probability (N,) of a descent from the root reaching leaf ``node`` (N,) (the tree part of the pmf)."""
-    rec, keep = _tree(bvh)
+    rec, keep = tree_record(bvh)
     p, n, num = _points(p, n)
     node = _nodes(node, bvh, num, "pmf")
     prob = torch.empty(num, dtype=F64)
@@ -134,7 +134,7 @@ def leaf_pmf(bvh: LightBVH, node: torch.Tensor, p: torch.Tensor, n: torch.Tensor
 
 def split_cut(bvh: LightBVH, p: torch.Tensor, n: torch.Tensor, threshold: float, m: int) -> torch.Tensor:
     """The split cut (N, m) int64 at every lane (:func:`~torchrt.lights.light_bvh.split.split_cut`)."""
-    rec, keep = _tree(bvh)
+    rec, keep = tree_record(bvh)
     p, n, num = _points(p, n)
     m = _slots(m)
     slots = torch.empty(num, m, dtype=torch.int64)
@@ -149,7 +149,7 @@ def sample_split_tree(
     bvh: LightBVH, p: torch.Tensor, n: torch.Tensor, u: torch.Tensor, offset: int, threshold: float, m: int
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Leaves and pmfs (N, m) below the ``m`` slots of the cut, slot ``j`` descending with ``u[:, offset + j]``."""
-    rec, keep = _tree(bvh)
+    rec, keep = tree_record(bvh)
     p, n, num = _points(p, n)
     m = _slots(m)
     if u.ndim != 2 or u.shape[0] != num or not 0 <= offset <= u.shape[1] - m:
@@ -169,7 +169,7 @@ def split_pmf_tree(
     bvh: LightBVH, node: torch.Tensor, p: torch.Tensor, n: torch.Tensor, threshold: float, m: int
 ) -> torch.Tensor:
     """Probability (N,) of leaf ``node`` within its slot of the ``m``-slot cut at each lane (0 outside the cut)."""
-    rec, keep = _tree(bvh)
+    rec, keep = tree_record(bvh)
     p, n, num = _points(p, n)
     node = _nodes(node, bvh, num, "split pmf")
     m = _slots(m)

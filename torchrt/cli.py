@@ -266,13 +266,14 @@ def render_metadata(
 ) -> dict[str, str | int | float]:
     """What the EXR header records: the render's arguments as the integrator used them, and the samples taken."""
     from torchrt.integrators import get_integrator
+    from torchrt.scene.defaults import DEFAULT_MAX_DEPTH
 
     scene_defaults = getattr(scene, "render_options", {}) or {}
     meta: dict[str, Any] = {"spp": int(spp), "seed": str(seed), "integrator": integrator,
                             "sampler": str(args.sampler), "scene": str(args.scene),
                             "torchrt_version": torchrt_version()}  # fmt: skip
     for name, default in get_integrator(integrator).options.items():
-        fallback = 8 if name == "max_depth" and default is None else default  # path's default without a scene value
+        fallback = DEFAULT_MAX_DEPTH if name == "max_depth" and default is None else default  # no scene value
         meta[name] = options.get(name, scene_defaults.get(name, fallback))
     if integrator == "direct":
         meta["max_depth"] = 2
@@ -330,6 +331,7 @@ def _render(args: argparse.Namespace) -> int:
     from torchrt.film.adaptive import AdaptiveOptions
     from torchrt.rendering import RenderInterrupted, render
     from torchrt.sampling.samplers import resolve_sampler
+    from torchrt.scene.defaults import DEFAULT_SPP
 
     check_render_args(args)
     if args.threads is not None:
@@ -341,7 +343,7 @@ def _render(args: argparse.Namespace) -> int:
         _scene_file(args.scene)
     scene = _load(args.scene, _parse_resolution(args.resolution), _parse_set(args.set), args.device, args.frame)
     opts = getattr(scene, "render_options", {}) or {}
-    spp = args.spp or opts.get("spp", 4)
+    spp = args.spp or opts.get("spp", DEFAULT_SPP)
     integrator = _resolve_integrator(args, opts)
     _check_options(integrator, options)
     seed = args.seed if args.seed is not None else opts.get("seed", 0)
@@ -449,6 +451,7 @@ def _render_parser(sub: Any) -> None:
     from torchrt.rendering import SAMPLERS
     from torchrt.sampling.samplers import DEFAULT_SAMPLER
     from torchrt.scene.accel import ACCELS
+    from torchrt.scene.defaults import DEFAULT_MAX_DEPTH, DEFAULT_SPP
 
     path = get_integrator("path").options
     r = sub.add_parser("render", help="render a scene to an image", description="Render a scene to an EXR or PNG.",
@@ -463,7 +466,7 @@ def _render_parser(sub: Any) -> None:
                    help=f"channel shown in the PNG, one of {', '.join(CHANNELS)} (one-channel ones in false colour; "
                         f"default color)")  # fmt: skip
     r.add_argument("--exposure", type=float, default=0.0, help="exposure in stops of PNG outputs (-o x.png, --png)")
-    r.add_argument("--spp", type=int, help="samples per pixel (default: the scene's, else 4)")
+    r.add_argument("--spp", type=int, help=f"samples per pixel (default: the scene's, else {DEFAULT_SPP})")
     r.add_argument("--integrator", choices=integrator_names(),
                    help="default: the scene's when it exists, else eyelight")  # fmt: skip
     r.add_argument("--sampler", choices=SAMPLERS,
@@ -471,7 +474,7 @@ def _render_parser(sub: Any) -> None:
     r.add_argument("--seed", type=int, help="seed of the random numbers; the same seed gives the same image "
                                             "(default: the scene's, else 0)")  # fmt: skip
     r.add_argument("--max-depth", type=int, help="path: longest path in segments (-1 unbounded; default: the "
-                                                 "scene's, else 8)")  # fmt: skip
+                                                 f"scene's, else {DEFAULT_MAX_DEPTH})")  # fmt: skip
     r.add_argument("--rr-depth", type=int,
                    help=f"path: depth from which Russian roulette may end paths (default: the scene's, else "
                         f"{path['rr_depth']})")  # fmt: skip

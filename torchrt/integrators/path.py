@@ -44,6 +44,7 @@ from torchrt.lights.light_bvh import DEFAULT_SPLIT_THRESHOLD
 from torchrt.lights.lightset import LightSet, check_split_options
 from torchrt.materials.table import MaterialTable
 from torchrt.sampling.samplers import Sampler
+from torchrt.scene.defaults import DEFAULT_MAX_DEPTH
 from torchrt.scene.scene import Scene
 
 __all__ = ["DEFAULT_LIGHT_SAMPLER", "STRATEGIES", "PathIntegrator", "PathOptions", "power_heuristic", "shade_path"]
@@ -70,7 +71,7 @@ class PathOptions:
             least one bounce (for clamping indirect light only).
     """
 
-    max_depth: int = 8
+    max_depth: int = DEFAULT_MAX_DEPTH
     rr_depth: int = 5
     strategy: str = "mis"
     hide_emitters: bool = False
@@ -228,7 +229,7 @@ class PathIntegrator:
         if self.direct:
             max_depth, rr_depth = 2, 1 << 30
         else:
-            max_depth = int(options.get("max_depth", defaults.get("max_depth", 8)))  # type: ignore[arg-type]
+            max_depth = int(options.get("max_depth", defaults.get("max_depth", DEFAULT_MAX_DEPTH)))  # type: ignore[arg-type]
             rr_depth = int(options.get("rr_depth", defaults.get("rr_depth", 5)))  # type: ignore[arg-type]
         hide = options.get("hide_emitters", defaults.get("hide_emitters", False))
         if hide not in (False, True, "specular"):

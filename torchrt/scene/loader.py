@@ -21,6 +21,7 @@ from torchrt.camera.orthographic import OrthographicCamera
 from torchrt.camera.perspective import PerspectiveCamera
 from torchrt.geometry.normals import angle_weighted_normals
 from torchrt.sampling.samplers import MITSUBA_SAMPLERS
+from torchrt.scene.defaults import DEFAULT_MAX_DEPTH, DEFAULT_SPP
 from torchrt.scene.scene import Scene, SceneError
 from torchrt.scene.specs import EmitterSpec, MaterialSpec, SpecError, TextureSpec, parse_emitter, parse_material
 from torchrt.scene.transforms import TransformError, interpolate_transform, parse_transform
@@ -197,8 +198,8 @@ def _render_options(d: Any, src: str) -> dict[str, Any]:
     d = _keys(d, {"integrator", "spp", "max_depth", "sampler", "seed", "rr_depth", "hide_emitters"}, src, "render")
     out = {
         "integrator": d.get("integrator", "path"),
-        "spp": _int(d.get("spp", 16), src, "render.spp", 1),
-        "max_depth": d.get("max_depth", 8),
+        "spp": _int(d.get("spp", DEFAULT_SPP), src, "render.spp", 1),
+        "max_depth": d.get("max_depth", DEFAULT_MAX_DEPTH),
         "sampler": d.get("sampler"),
         "seed": _int(d.get("seed", 0), src, "render.seed", 0),
     }

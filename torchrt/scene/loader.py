@@ -421,7 +421,7 @@ def _load_bitmaps(spec: MaterialSpec, src: str, path: str, base: Path) -> None:
             pixels = srgb_to_linear(pixels)
         if not bool(torch.isfinite(pixels).all()) or float(pixels.min()) < 0 or float(pixels.max()) > 1:
             raise _fail(src, where, f"{file}: a reflectance texture's values must lie in [0, 1]")
-        tex.params["filename"], tex.params["data"] = str(file), pixels
+        tex.params._fill(filename=str(file), data=pixels)
 
 
 def _add_shape(
@@ -586,9 +586,9 @@ def load_scene(
             file = file if file.is_absolute() else base / file
             if not file.is_file():
                 raise _fail(src, f"emitters[{i}].filename", f"environment map not found: {file}")
-            spec.params["filename"] = str(file)
+            spec.params._fill(filename=str(file))
             if spec.params["to_world"] is not None:
-                spec.params["to_world"] = _transform(spec.params["to_world"], src, f"emitters[{i}].to_world")
+                spec.params._fill(to_world=_transform(spec.params["to_world"], src, f"emitters[{i}].to_world"))
         emitters.append(spec)
     scene.emitters = emitters
     if not shapes and not emitters:

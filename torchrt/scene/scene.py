@@ -19,6 +19,7 @@ run and loads, and the tensor traversal otherwise.
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -38,6 +39,11 @@ __all__ = ["ACCELS", "Scene", "SceneError", "ScenePrimitives", "Shape", "Surface
 
 #: One-element float32 CPU bounds shared by native queries with a scalar t_min / t_max (never written).
 _BOUNDS: dict[float, torch.Tensor] = {}
+
+
+def _same_entries(a: tuple[tuple[Any, ...], ...], b: tuple[tuple[Any, ...], ...]) -> bool:
+    """Whether two snapshots of spec lists hold the same objects, position by position (identity, not ``==``)."""
+    return all(len(x) == len(y) and all(map(operator.is_, x, y)) for x, y in zip(a, b, strict=True))
 
 
 class SceneError(ValueError):
@@ -88,6 +94,7 @@ class Scene:
         self._version = 0
         self._cache: dict[Any, Any] = {}
         self._cache_version = -1
+        self._cache_inputs: tuple[tuple[Any, ...], ...] = ((), (), ())  # the specs the cache was made from
         self.camera: Any = None
         self.build_seconds = 0.0
         # Filled by load_scene; code-built scenes may pass material/emitter to add_mesh/add_sphere.
@@ -170,7 +177,12 @@ class Scene:
         return self._version
 
     def touch(self) -> None:
-        """Mark the scene as changed (after editing ``materials`` or ``shape_emitters`` in place)."""
+        """Mark the scene as changed, so that what is derived from it is made again.
+
+        Needed after changing a tensor of a material or emitter spec in place; replacing an entry
+        of ``materials``, ``shape_emitters`` or ``emitters`` is seen without it (:meth:`cached`), and
+        a spec's ``params`` refuse edits (:class:`~torchrt.scene.specs.Params`).
+        """
         self._version += 1
 
     @property
@@ -184,14 +196,20 @@ class Scene:
         self.touch()
 
     def cached(self, key: Any, make: Callable[[], Any]) -> Any:
-        """A value derived from this scene, made by ``make()`` once per :attr:`version` and kept with the scene.
+        """A value derived from this scene, made by ``make()`` once per state of the scene and kept with it.
 
         Integrators keep their light sets and material tables here, so that repeated renders of
-        an unchanged scene do not rebuild them, and a changed scene never sees stale ones.
+        an unchanged scene do not rebuild them, and a changed scene never sees stale ones. The
+        state is :attr:`version` (shapes, the accelerator, :meth:`touch`) and the entries of
+        ``materials``, ``shape_emitters`` and ``emitters`` by identity: replacing
+        ``scene.materials[i]`` (specs are frozen: ``dataclasses.replace`` or a new spec), appending
+        an emitter or assigning a new list is seen without :meth:`touch`. A spec's ``params``
+        refuse edits; a tensor of one changed in place is not seen: call :meth:`touch` after it.
         """
-        if self._cache_version != self._version:
+        inputs = (tuple(self.materials), tuple(self.shape_emitters), tuple(self._emitters))
+        if self._cache_version != self._version or not _same_entries(self._cache_inputs, inputs):
             self._cache = {}
-            self._cache_version = self._version
+            self._cache_version, self._cache_inputs = self._version, inputs
         if key not in self._cache:
             self._cache[key] = make()
         return self._cache[key]

@@ -16,7 +16,8 @@ import torch
 from torchrt.scene.ior import IOR
 
 __all__ = [
-    "IOR", "METALS", "EmitterSpec", "MaterialSpec", "SpecError", "TextureSpec", "parse_emitter", "parse_material",
+    "IOR", "METALS", "EmitterSpec", "MaterialSpec", "Params", "SpecError", "TextureSpec", "parse_emitter",
+    "parse_material",
 ]  # fmt: skip
 
 
@@ -35,6 +36,52 @@ METALS = {
 _DISTRIBUTIONS = ("ggx", "beckmann")
 
 
+class Params(dict[str, Any]):
+    """A spec's parameters: a dict that refuses to change, so no scene renders with tables made from stale ones.
+
+    A scene's material and light tables are made once from its specs (:meth:`torchrt.scene.Scene.cached`)
+    and made again when an entry of ``scene.materials``, ``scene.shape_emitters`` or ``scene.emitters``
+    is replaced; an edit inside a spec would go unseen, so it raises instead. (A tensor of a spec changed
+    in place is not seen either: call ``scene.touch()`` after one.)
+
+    Example:
+        >>> from dataclasses import replace
+        >>> red = parse_material({"type": "diffuse", "reflectance": [0.6, 0.1, 0.1]}, "red")
+        >>> red.params["reflectance"] = torch.ones(3)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        TypeError: a spec's params are read-only; make a new spec (dataclasses.replace(spec, params=...
+        >>> brighter = replace(red, params={**red.params, "reflectance": 1.5 * red.params["reflectance"]})
+        >>> [round(v, 2) for v in brighter.params["reflectance"].tolist()], type(brighter.params).__name__
+        ([0.9, 0.15, 0.15], 'Params')
+    """
+
+    def _refuse(self, *args: Any, **kwargs: Any) -> Any:
+        key = repr(args[0]) if args and isinstance(args[0], str) else "..."
+        raise TypeError(
+            f"a spec's params are read-only; make a new spec (dataclasses.replace(spec, params={{**spec.params, "
+            f"{key}: ...}})) and assign it to scene.materials[i] (or shape_emitters[i], emitters[i])"
+        )
+
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = __ior__ = _refuse  # type: ignore[assignment]
+
+    def _fill(self, **values: Any) -> None:
+        """Complete a spec the loader has just parsed (a bitmap's pixels, a resolved file name); nothing else may."""
+        for key, value in values.items():
+            dict.__setitem__(self, key, value)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (Params, (dict(self),))  # pickle and deepcopy build it whole, without __setitem__
+
+    def __copy__(self) -> Params:
+        return Params(self)
+
+
+def _read_only(spec: Any) -> None:
+    if not isinstance(spec.params, Params):
+        object.__setattr__(spec, "params", Params(spec.params))
+
+
 @dataclass(frozen=True)
 class MaterialSpec:
     """A material: its Mitsuba type name and resolved parameters (colours as (3,) float tensors).
@@ -49,6 +96,9 @@ class MaterialSpec:
     params: dict[str, Any] = field(default_factory=dict)
     albedo: torch.Tensor = field(default_factory=lambda: torch.full((3,), 0.5))
 
+    def __post_init__(self) -> None:
+        _read_only(self)
+
 
 @dataclass(frozen=True)
 class EmitterSpec:
@@ -56,6 +106,9 @@ class EmitterSpec:
 
     type: str
     params: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        _read_only(self)
 
 
 @dataclass(frozen=True)
@@ -71,6 +124,9 @@ class TextureSpec:
 
     type: str
     params: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        _read_only(self)
 
     def mean(self) -> torch.Tensor:
         """(3,) the texture's average colour (the material's preview albedo; grey for a bitmap not yet read)."""

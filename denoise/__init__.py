@@ -16,7 +16,8 @@ per module:
 - :mod:`denoise.svgf`: the SVGF pipeline as a pure function with explicit state (Schied et al. 2017);
 - :mod:`denoise.baselines`: the methods of the study behind one interface, by name (:data:`METHODS`);
 - :mod:`denoise.metrics`: relMSE, PSNR, SSIM, HDR-FLIP and temporal stability errors;
-- :mod:`denoise.evaluate` and :mod:`denoise.report`: the evaluation script and its report files;
+- :mod:`denoise.evaluate` and :mod:`denoise.report`: the evaluation script and its report files, which share
+  :mod:`denoise.results` (the per-method results and their summary over seeds);
 - :mod:`denoise.matrix`: the sampler x denoiser matrix (lesson L19).
 """
 

@@ -47,23 +47,27 @@ import sys
 import time
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import torch
 
 from denoise.baselines import METHODS, make_method
-from denoise.metrics import flip, psnr, reference_temporal_noise, relmse, ssim, temporal_error, temporal_rms
+from denoise.metrics import (
+    flip,
+    flip_available,
+    psnr,
+    reference_temporal_noise,
+    relmse,
+    ssim,
+    temporal_error,
+    temporal_rms,
+)
+from denoise.results import FRAME_METRICS, MethodResult, summarize
 from torchrt.channels import Frame, check_frame
 
-__all__ = [
-    "FRAME_METRICS", "LAYER_ALIASES", "MethodResult", "evaluate", "flip_available", "load_exr_sequence", "main",
-    "method_parameters", "summarize",
-]  # fmt: skip
+__all__ = ["LAYER_ALIASES", "evaluate", "load_exr_sequence", "main", "method_parameters"]
 
-#: Metrics scored per frame; "flip" only where ``flip-evaluator`` is installed, "lag" with tracked pixels.
-FRAME_METRICS = ("relmse", "psnr", "ssim", "flip", "lag")
 #: Methods that need ``pyoidn``.
 OIDN_METHODS = ("oidn", "temporal_oidn")
 #: Other renderers' EXR layer names -> torchrt's channel names (``--exr-dir``): pbrt-v4's ``gbuffer`` film
@@ -73,44 +77,6 @@ LAYER_ALIASES = {
     "Albedo": "albedo", "Ns": "normal", "N": "normal", "P": "position", "Variance": "variance",
     "sh_normal": "normal", "nn": "normal", "dd": "depth", "sh": "normal",
 }  # fmt: skip
-
-
-@dataclass
-class MethodResult:
-    """What one method did over the sequence.
-
-    Attributes:
-        name: the method's registry name.
-        per_frame: metric name -> one value per frame.
-        seconds: wall-clock seconds per frame.
-        temporal: ``all`` and ``after_warmup`` (mean absolute, :func:`temporal_error`), and with reference halves
-            ``rms_all`` and ``rms_after_warmup`` (:func:`temporal_rms`).
-        last: the method's output for the last frame (1,3,H,W), for the crops.
-        params: the method's parameters, as stated in the report.
-        outputs: every output frame when asked for (``keep_outputs``), else None.
-    """
-
-    name: str
-    per_frame: dict[str, list[float]] = field(default_factory=dict)
-    seconds: list[float] = field(default_factory=list)
-    temporal: dict[str, float] = field(default_factory=dict)
-    last: torch.Tensor | None = None
-    params: dict[str, Any] = field(default_factory=dict)
-    outputs: list[torch.Tensor] | None = None
-
-    def mean(self, metric: str, start: int = 0) -> float:
-        """Mean of ``metric`` over frames ``start ...`` (NaN when absent)."""
-        values = [v for v in self.per_frame.get(metric, [])[start:] if not math.isnan(v)]
-        return sum(values) / len(values) if values else math.nan
-
-
-def flip_available() -> bool:
-    """Whether ``flip-evaluator`` (HDR-FLIP) is installed."""
-    try:
-        import flip_evaluator  # noqa: F401
-    except ImportError:
-        return False
-    return True
 
 
 def method_parameters(method: object) -> dict[str, Any]:
@@ -222,33 +188,6 @@ def evaluate(
     if bar is not None:
         bar.close()
     return results
-
-
-def summarize(per_seed: Sequence[Sequence[MethodResult]], warmup: int) -> dict[str, dict[str, tuple[float, float]]]:
-    """Per method and metric, the mean and sample standard deviation over seeds of the after-warm-up values.
-
-    Metrics: the per-frame ones (means over frames ``warmup ...``), ``temporal`` and ``temporal_rms`` (after the
-    warm-up) and ``seconds`` (per frame, all frames). The spread is 0 for a single seed.
-    """
-    out: dict[str, dict[str, tuple[float, float]]] = {}
-    for results in zip(*per_seed, strict=True):
-        name = results[0].name
-        values: dict[str, list[float]] = {}
-        for r in results:
-            for m in r.per_frame:
-                values.setdefault(m, []).append(r.mean(m, warmup))
-            for key, label in (("after_warmup", "temporal"), ("rms_after_warmup", "temporal_rms")):
-                if key in r.temporal:
-                    values.setdefault(label, []).append(r.temporal[key])
-            values.setdefault("seconds", []).append(sum(r.seconds) / max(len(r.seconds), 1))
-        stats = {}
-        for m, raw in values.items():
-            v = [x for x in raw if not math.isnan(x)]
-            mean = sum(v) / len(v) if v else math.nan
-            spread = math.sqrt(sum((x - mean) ** 2 for x in v) / (len(v) - 1)) if len(v) > 1 else 0.0
-            stats[m] = (mean, spread)
-        out[name] = stats
-    return out
 
 
 def _canonical(name: str) -> str | None:

@@ -32,8 +32,8 @@ import torch
 from torchrt.channels import luminance
 
 __all__ = [
-    "flip", "flip_map", "psnr", "reference_temporal_noise", "relmse", "ssim", "temporal_error", "temporal_rms",
-    "to_srgb",
+    "flip", "flip_available", "flip_map", "psnr", "reference_temporal_noise", "relmse", "ssim", "temporal_error",
+    "temporal_rms", "to_srgb",
 ]  # fmt: skip
 
 
@@ -126,6 +126,15 @@ def ssim(x: torch.Tensor, ref: torch.Tensor, window: int = 11, crop: int = 0) ->
     """
     x, ref = _prepare(x, ref, crop)
     return float(kornia.metrics.ssim(to_srgb(x), to_srgb(ref), window).mean())
+
+
+def flip_available() -> bool:
+    """Whether ``flip-evaluator`` (HDR-FLIP) is installed."""
+    try:
+        import flip_evaluator  # noqa: F401
+    except ImportError:
+        return False
+    return True
 
 
 def flip(x: torch.Tensor, ref: torch.Tensor, crop: int = 0, ppd: float = 67.0) -> float:

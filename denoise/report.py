@@ -16,8 +16,8 @@ from typing import Any
 
 import torch
 
-from denoise.evaluate import FRAME_METRICS, MethodResult, flip_available, summarize
-from denoise.metrics import flip, flip_map
+from denoise.metrics import flip, flip_available, flip_map
+from denoise.results import FRAME_METRICS, MethodResult, summarize
 from torchrt.channels import Frame
 
 __all__ = ["summary_table", "write_report"]
@@ -39,7 +39,7 @@ def _table(results: Sequence[MethodResult], warmup: int) -> list[str]:
 
 
 def summary_table(summary: dict[str, dict[str, tuple[float, float]]], seeds: int) -> list[str]:
-    """Markdown rows of :func:`denoise.evaluate.summarize`'s result: mean +- spread per method and metric."""
+    """Markdown rows of :func:`denoise.results.summarize`'s result: mean +- spread per method and metric."""
     metrics = [m for m in (*FRAME_METRICS, "temporal", "temporal_rms", "seconds")
                if any(m in stats for stats in summary.values())]  # fmt: skip
     lines = [f"Mean +- standard deviation over {seeds} seed(s), after the warm-up:", "",

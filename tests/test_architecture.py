@@ -2,8 +2,9 @@
 
 A torchrt package may import only packages of lower layers (and itself); ``denoise`` may import
 only the channel contract and torchrt's public API; no module imports another package's private
-names or modules. The imports are read from the source (``ast``), so a lazy import inside a
-function counts as well.
+names or modules; and no module reaches itself through a chain of imports (an import cycle).
+The imports are read from the source (``ast``), so a lazy import inside a function, and one under
+``TYPE_CHECKING``, count as well.
 """
 
 from __future__ import annotations
@@ -111,3 +112,86 @@ def test_the_check_catches_each_kind_of_violation():
     assert _violations("torchrt.rendering", [(1, "torchrt.film._internal", ["x"])])  # private module
     assert not _violations("torchrt.rendering", [(1, "torchrt.film.accumulator", ["Accumulator"])])
     assert not _violations("denoise", [(1, "torchrt.channels", ["check_frame"])])
+
+
+# --- no import cycles ----------------------------------------------------------------------------
+
+
+def _import_graph() -> dict[str, dict[str, int]]:
+    """Module -> {imported module: line} over torchrt/ and denoise/, every import statement counted.
+
+    ``from a.b import c`` imports the module ``a.b.c`` when there is one, else ``a.b``; ``import a.b``
+    imports ``a.b`` (the packages above it are left out: importing them runs no code of the importer's).
+    """
+    modules = {_module_name(p): p for p in _sources()}
+    graph: dict[str, dict[str, int]] = {}
+    for name, path in modules.items():
+        edges: dict[str, int] = {}
+        for line, module, names in _imports(path):
+            targets = [f"{module}.{n}" for n in names if f"{module}.{n}" in modules]
+            if len(targets) < len(names) or not names:
+                targets.append(module)
+            for wanted in targets:
+                target = wanted
+                while target not in modules and "." in target:
+                    target = target.rsplit(".", 1)[0]
+                if target in modules and target != name:
+                    edges.setdefault(target, line)
+        graph[name] = edges
+    return graph
+
+
+def _cycles(graph: dict[str, dict[str, int]]) -> list[list[str]]:
+    """The strongly connected components with more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in graph.get(v, {}):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_import_cycles():
+    """No module imports, through any chain of imports (lazy and TYPE_CHECKING ones included), itself."""
+    graph = _import_graph()
+    cycles = _cycles(graph)
+    lines = []
+    for component in cycles:
+        edges = [f"{a} -> {b} (line {graph[a][b]})" for a in component for b in graph[a] if b in component]
+        lines.append("cycle among " + ", ".join(component) + ":\n  " + "\n  ".join(edges))
+    assert not cycles, "\n".join(lines)
+
+
+def test_the_cycle_check_sees_a_cycle_and_resolves_submodules():
+    assert _cycles({"a": {"b": 1}, "b": {"c": 2}, "c": {"a": 3}, "d": {"a": 4}}) == [["a", "b", "c"]]
+    assert _cycles({"a": {"b": 1}, "b": {}}) == []
+    graph = _import_graph()
+    # ``from torchrt.lights.light_bvh import native`` in tree.py is an import of the submodule
+    assert "torchrt.lights.light_bvh.native" in graph["torchrt.lights.light_bvh.tree"]
+    assert "denoise.results" in graph["denoise.report"] and "denoise.evaluate" not in graph["denoise.report"]
+    assert "denoise.report" in graph["denoise.evaluate"]  # a lazy import inside main() counts

@@ -104,7 +104,7 @@ def render_sequence(
     Raises:
         ValueError: frames outside the animation, or arguments :func:`torchrt.render` rejects.
     """
-    from torchrt.execution import render_frames
+    from torchrt.execution.renders import render_frames
     from torchrt.scene import load_scene
 
     path = Path(scene)

@@ -15,18 +15,35 @@ from __future__ import annotations
 
 import ctypes
 import os
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import torch
 
 from torchrt.native import call, function, library
 
-if TYPE_CHECKING:
-    from torchrt.lights.light_bvh.tree import LightBVH
-
 __all__ = ["descend", "leaf_pmf", "sample_split_tree", "split_cut", "split_pmf_tree", "usable"]
 
 F64 = torch.float64
+
+
+class LightBVH(Protocol):
+    """What the kernel reads of a :class:`torchrt.lights.light_bvh.tree.LightBVH` (which calls this module).
+
+    A structural type, so that this module needs no import of the tree.
+    """
+
+    feat: torch.Tensor
+    child: torch.Tensor
+    parent: torch.Tensor
+    power_mean: torch.Tensor
+    power_var: torch.Tensor
+    scale: float
+    power_scale: float
+
+    @property
+    def num_nodes(self) -> int:
+        """Number of tree nodes."""
+        ...
 
 
 class _Tree(ctypes.Structure):

@@ -30,18 +30,21 @@ from dataclasses import dataclass
 
 import torch
 
-from torchrt.lights.light_bvh import native, split
+from torchrt.lights.light_bvh import native
 from torchrt.lights.light_bvh.bounds import LightBounds
 from torchrt.lights.light_bvh.build import DEFAULT_BUCKETS, DEFAULT_DISTANCE_CLAMP, DEFAULT_MAX_DEPTH, build_fields
 from torchrt.lights.light_bvh.importance import _NUM_FEAT, _ONE_MINUS_EPS, F64, _as_points, _importance
-from torchrt.lights.light_bvh.split import DEFAULT_MAX_SPLIT_LIGHTS, DEFAULT_SPLIT_THRESHOLD
+from torchrt.lights.light_bvh.split import Splitting
 
 __all__ = ["LightBVH"]
 
 
 @dataclass(frozen=True)
-class LightBVH:
+class LightBVH(Splitting):
     """A flattened binary light BVH with one light per leaf, nodes in breadth-first order.
+
+    Adaptive splitting (``split_cut``, ``sample_split``, ``split_pmf``, ``split_variance``,
+    ``split_error``) comes from :class:`~torchrt.lights.light_bvh.split.Splitting`.
 
     Node ``i`` is internal when ``child[i] >= 0``; its children are ``child[i]`` and
     ``child[i] + 1``. The lights under node ``i`` are ``order[start[i] : start[i] + count[i]]``.
@@ -343,56 +346,3 @@ class LightBVH:
             leaves = (self.light >= 0).nonzero().flatten()
             out[:, self.light[leaves]] = prob[:, leaves] * (1 - p_inf)
         return out
-
-    # ------------------------------------------------------------------------------------ splitting
-    def split_error(self, node: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
-        """The splitting error of nodes ``node`` at points ``p``, in ``[0, 1]`` (see :func:`.split.split_error`)."""
-        return split.split_error(self, node, p)
-
-    def split_cut(
-        self,
-        p: torch.Tensor,
-        n: torch.Tensor | None,
-        threshold: float = DEFAULT_SPLIT_THRESHOLD,
-        max_lights: int = DEFAULT_MAX_SPLIT_LIGHTS,
-    ) -> torch.Tensor:
-        """The nodes that :meth:`sample_split` descends from (see :func:`.split.split_cut`)."""
-        return split.split_cut(self, p, n, threshold, max_lights)
-
-    def sample_split(
-        self,
-        p: torch.Tensor,
-        n: torch.Tensor | None,
-        u: torch.Tensor,
-        threshold: float = DEFAULT_SPLIT_THRESHOLD,
-        max_lights: int = DEFAULT_MAX_SPLIT_LIGHTS,
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Up to ``max_lights`` lights per shading point by adaptive splitting (see :func:`.split.sample_split`).
-
-        Returns:
-            ``(lights, pmf, mask)``, each (N, max_lights): ``pmf`` is the probability (unitless) of
-            the choice within its slot.
-        """
-        return split.sample_split(self, p, n, u, threshold, max_lights)
-
-    def split_pmf(
-        self,
-        p: torch.Tensor,
-        n: torch.Tensor | None,
-        light: torch.Tensor,
-        threshold: float = DEFAULT_SPLIT_THRESHOLD,
-        max_lights: int = DEFAULT_MAX_SPLIT_LIGHTS,
-    ) -> torch.Tensor:
-        """Probability of ``light`` within its slot of :meth:`sample_split` (see :func:`.split.split_pmf`)."""
-        return split.split_pmf(self, p, n, light, threshold, max_lights)
-
-    def split_variance(
-        self,
-        p: torch.Tensor,
-        n: torch.Tensor | None,
-        contrib: torch.Tensor,
-        threshold: float = DEFAULT_SPLIT_THRESHOLD,
-        max_lights: int = DEFAULT_MAX_SPLIT_LIGHTS,
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Exact variance of the splitting estimator (see :func:`.split.split_variance`)."""
-        return split.split_variance(self, p, n, contrib, threshold, max_lights)

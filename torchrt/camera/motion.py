@@ -60,8 +60,8 @@ def motion_vectors(
     Example:
         >>> cam = PerspectiveCamera.from_look_at([0, 0, 5], [0, 0, 0], [0, 1, 0], 40.0, 4, 4)
         >>> pos = torch.zeros(1, 3, 4, 4); ids = torch.zeros(1, 1, 4, 4)
-        >>> float(motion_vectors(cam, pos, ids).abs().max())  # nothing moved
-        0.0
+        >>> float(motion_vectors(cam, pos, ids).abs().max()) < 1e-9  # nothing moved (rounding: ~1e-15 px)
+        True
     """
     h, w = camera.height, camera.width
     if tuple(position.shape) != (1, 3, h, w) or tuple(mesh_id.shape) != (1, 1, h, w):

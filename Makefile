@@ -23,9 +23,20 @@ setup: $(STAMP)
 render: $(STAMP)
 	$(BIN)/torchrt render demo -o out/demo.exr --png out/demo.png
 
+# The second run: the golden renders and the native-kernel tests again on torch's AVX2 kernels (on an
+# AVX-512 machine the first run takes the AVX-512 ones), so both code paths stay tested; about 25 s.
+# Left out on a CPU without AVX2, where torch would be made to run instructions it lacks.
+AVX2_TESTS := tests/test_golden.py tests/geometry/test_native.py tests/lights/test_light_bvh_native.py \
+	tests/denoise/test_native_kernels.py
+HAS_AVX2 := import sys, torch; sys.exit(torch.backends.cpu.get_cpu_capability() not in ("AVX2", "AVX512"))
+
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
+	@if $(BIN)/python -c '$(HAS_AVX2)'; then \
+		echo "ATEN_CPU_CAPABILITY=avx2 $(BIN)/python -m pytest -q $(AVX2_TESTS)"; \
+		ATEN_CPU_CAPABILITY=avx2 $(BIN)/python -m pytest -q $(AVX2_TESTS); \
+	else echo "no AVX2 on this CPU: the AVX2 run of the golden and native-kernel tests is left out"; fi
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow

@@ -17,6 +17,11 @@ study's L4) and the two-sphere-light room (``two_sphere_lights``).
 
 Run: ``python benchmarks/bench_nee_splitting.py [--counts 16 256 4096 100000] [--budgets 1 2 4 8 16]``
 (prints a markdown table).
+
+The equal-time check (once a test, moved here because wall clock does not belong in the test suite):
+``--check MIN`` exits with status 1 when, on any ``many_lights`` scene, the largest budget's efficiency
+against one light sample is below ``MIN``; e.g. ``--counts 1024 --budgets 1 8 --resolution 48 36 --spp 8
+--seeds 3 --no-room --check 1.0`` is the old test (8 lights per vertex on 1,024 lights win at equal time).
 """
 
 from __future__ import annotations
@@ -70,6 +75,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=8)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--no-room", action="store_true", help="leave out the two-sphere-light room")
+    ap.add_argument("--check", type=float, default=None, metavar="MIN",
+                    help="exit 1 when the largest budget's efficiency on a many_lights scene is below MIN")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     print(f"{cpu_model()}, {args.threads} torch threads, torch {torch.__version__}; load {load_average():.2f}. "
@@ -82,6 +89,7 @@ def main() -> None:
     if not args.no_room:
         scenes.append(("two_sphere_lights", {}))
     t_start = time.perf_counter()
+    below = []
     for name, opts in scenes:
         label = f"many_lights {opts['count']:,}" if opts else name
         base, base_t = None, math.nan
@@ -93,7 +101,12 @@ def main() -> None:
             eff = (base_var * base_t) / max(var * t, 1e-300)
             print(f"| {label} | {budget} | {var:.4g} | {t * 1e6:.2f} | {base_var / var:.2f} | {t / base_t:.2f} "
                   f"| {eff:.2f} | {bias_z(imgs, base):.2f} |", flush=True)  # fmt: skip
+        if args.check is not None and opts and eff < args.check:
+            below.append(f"{label}: {args.budgets[-1]} lights per vertex {eff:.2f}x at equal time, below {args.check}")
     print(f"\nTotal {time.perf_counter() - t_start:.0f} s.")
+    if below:
+        print("check failed:\n" + "\n".join(below))
+        raise SystemExit(1)
 
 
 if __name__ == "__main__":

@@ -7,9 +7,6 @@ option is checked; and splitting lowers the variance per vertex on many lights.
 
 from __future__ import annotations
 
-import math
-import time
-
 import pytest
 import torch
 import trimesh
@@ -107,19 +104,11 @@ def test_one_split_light_is_the_plain_light_bvh() -> None:
     assert torch.equal(a, b)
 
 
-def test_splitting_is_more_efficient_than_one_light_sample_on_many_lights() -> None:
-    """Variance x time (the best of three interleaved renders) on 1,024 lights: a loose band around the ~2x of
-    benchmarks/bench_nee_splitting.py, which measures it properly."""
+def test_splitting_lowers_the_variance_per_sample_on_many_lights_by_the_measured_factor() -> None:
+    """Equal samples on 1,024 lights: 8 lights per vertex have 3.08 +- 0.07 times less variance than one (seeds
+    5-12, 48x36, 8 spp); the band is about 5 of those standard deviations. Whether that pays at equal time is
+    measured by benchmarks/bench_nee_splitting.py (``--check``), not here: wall clock does not belong in a test."""
     scene = load_builtin("many_lights", count=1024, resolution=(48, 36))
     kw = {"spp": 8, "integrator": "direct", "sampler": "independent", "light_sampler": "bvh", "hide_emitters": True}
-    render(scene, spp=1, integrator="direct", light_sampler="bvh")  # build the scene and the light set
-    best = {1: math.inf, 8: math.inf}
-    var = {}
-    for _ in range(3):
-        for k in (1, 8):
-            t0 = time.perf_counter()
-            out = render(scene, seed=5, split_lights=k, **kw)
-            best[k] = min(best[k], time.perf_counter() - t0)
-            var[k] = float(out["variance"].mean())
-    assert var[1] > 2.0 * var[8]
-    assert (var[1] * best[1]) / (var[8] * best[8]) > 1.0
+    var = {k: float(render(scene, seed=5, split_lights=k, **kw)["variance"].mean()) for k in (1, 8)}
+    assert 2.7 < var[1] / var[8] < 3.5, var

@@ -83,17 +83,39 @@ def test_regularization_leaves_scenes_without_delta_lobes_unchanged() -> None:
     assert torch.equal(a, b)
 
 
-def test_regularization_changes_paths_through_a_mirror() -> None:
+FLOOR, SPHERE = 0, 2  # shape ids of _room
+
+
+def test_regularization_changes_only_paths_that_meet_the_mirror_after_a_rough_bounce() -> None:
+    """Regularization roughens a delta lobe only after a non-delta bounce (Kaplanyan and Dachsbacher 2013).
+
+    At depth 2 (camera -> mirror -> light) nothing is regularized; at depth 3 only camera -> floor -> mirror ->
+    light is, so only floor pixels may change (seed 7: 6 of 103), never the mirror's own.
+    """
     scene = _room(mirror=True)
-    a = render(scene, spp=8, seed=6)["color"]
-    b = render(scene, spp=8, seed=6, regularize=0.3)["color"]
-    assert not torch.equal(a, b) and torch.isfinite(b).all()
+    kw = {"spp": 8, "seed": 7}
+    a, b = render(scene, max_depth=2, **kw)["color"], render(scene, max_depth=2, regularize=0.3, **kw)["color"]
+    assert torch.equal(a, b)
+    a, b = render(scene, max_depth=3, **kw), render(scene, max_depth=3, regularize=0.3, **kw)
+    changed = (a["color"] != b["color"]).any(1)[0]
+    first_hit = a["mesh_id"][0, 0]
+    assert int(changed.sum()) > 0 and bool((first_hit[changed] == FLOOR).all()), first_hit[changed]
+    assert bool((first_hit == SPHERE).any()) and torch.isfinite(b["color"]).all()
 
 
 @pytest.mark.parametrize("method", ["zirr", "decoro"])
-def test_outlier_methods_run_and_keep_images_finite(method: str) -> None:
-    out = render(_room(mirror=True), spp=16, seed=7, outliers=method)
-    assert torch.isfinite(out["color"]).all() and float(out["color"].mean()) > 0
+def test_outlier_methods_remove_fireflies_and_leave_the_rest(method: str) -> None:
+    """Seed 7 has no firefly: the image stays as it is. Seed 10 has two caustic fireflies (3.8 where the rest is at
+    most 0.2): those two pixels change, and the image mean comes back to within 6% of the clean one's (measured:
+    zirr 3.4%, decoro 0.6%)."""
+    scene = _room(mirror=True)
+    clean = render(scene, spp=16, seed=7)["color"]
+    torch.testing.assert_close(render(scene, spp=16, seed=7, outliers=method)["color"], clean, rtol=0.0, atol=1e-6)
+    plain = render(scene, spp=16, seed=10)["color"]
+    out = render(scene, spp=16, seed=10, outliers=method)["color"]
+    changed = (out - plain).abs().amax(1) > 1e-6
+    assert int(changed.sum()) == 2 and float(plain.max()) > 3.0 and float(out.max()) < 0.5
+    assert abs(float(out.mean()) / float(clean.mean()) - 1) < 0.06
 
 
 def test_a_resumed_render_equals_the_uninterrupted_one_bit_for_bit(tmp_path) -> None:

@@ -74,12 +74,19 @@ def test_temporal_reset_forgets_history(sequence):
     assert torch.equal(m(frames[0]), first)
 
 
-def test_bilateral_uses_variance_channel(scene):
-    frame, _ = scene(0, size=16)
+def test_bilateral_filters_by_the_variance_channel(scene):
+    """A zero variance is the narrowest kernel (sigma_min everywhere, as gain 0 gives); the true variance of the
+    synthetic noise (exponential: standard deviation = mean of the reflected light) cuts relMSE 6x (0.043 against
+    0.269; 4.7-8.7x over seeds 0-4)."""
+    from denoise import Bilateral
+
+    frame, ref = scene(0, size=16)
     m = make_method("bilateral")
-    a = m({**frame, "variance": torch.zeros(1, 3, 16, 16)})
-    b = m(frame)
-    assert not torch.equal(a, b)
+    none = m({**frame, "variance": torch.zeros_like(ref)})
+    assert torch.equal(none, Bilateral(gain=0.0)(frame))
+    reflected = torch.where(frame["mesh_id"] < 0, 0.0, ref - frame["emission"])
+    told = m({**frame, "variance": reflected**2})
+    assert relmse(told, ref) < 0.3 * relmse(none, ref), (relmse(told, ref), relmse(none, ref))
 
 
 def test_oidn_quality_is_checked():

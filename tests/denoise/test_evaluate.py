@@ -1,6 +1,7 @@
 """The evaluation script: metrics per method and frame, the report files, EXR folders and scenes as input."""
 
 import json
+import math
 
 import pytest
 import torch
@@ -88,10 +89,15 @@ def test_seeds_halves_lag_images_and_parameters(tmp_path):
     data = json.loads((out / "results.json").read_text())
     summary = data["summary"]
     assert set(summary) == {"noisy", "svgf", "asvgf"}
-    for stats in summary.values():
-        assert stats["relmse"]["std"] > 0  # two noise realisations
+    for name, stats in summary.items():
+        # mean and sample standard deviation over the two seeds of the after-warm-up means
+        a, b = (sum(r[1:]) / len(r[1:]) for r in (seed[name]["per_frame"]["relmse"] for seed in data["per_seed"]))
+        assert math.isfinite(a) and math.isfinite(b) and a != b  # two noise realisations
+        assert stats["relmse"]["mean"] == pytest.approx((a + b) / 2)
+        assert stats["relmse"]["std"] == pytest.approx(abs(a - b) / math.sqrt(2))
         assert {"temporal", "temporal_rms", "lag", "seconds"} <= set(stats)
-    assert data["reference_temporal_noise"] > 0
+    # the two 4-spp reference halves flicker less than the 1-spp frames (measured 0.041 against 0.066)
+    assert 0 < data["reference_temporal_noise"] < 0.8 * summary["noisy"]["temporal"]["mean"]
     assert len(data["per_seed"]) == 2
     assert data["methods"]["asvgf"]["params"]["params.reject_gradients"] is True
     for name in ("report.md", "metrics.png", "crops.png"):

@@ -33,11 +33,12 @@ def test_relmse_crop_and_trim():
     x = ref.clone()
     x[..., 0, :] = 3.0  # error only in the border row
     assert relmse(x, ref, crop=1) == 0.0
-    assert relmse(x, ref) > 0
+    assert relmse(x, ref) == pytest.approx(10 / 100 * 2.0**2 / (1.0 + 0.01))  # 10 of 100 pixels off by 2
     bright = ref.clone()
     bright[..., 5, 5] = 100.0  # a firefly in the reference
     y = ref.clone()
-    assert relmse(y, bright, trim=0.01) == 0.0 and relmse(y, bright) > 0
+    assert relmse(y, bright, trim=0.01) == 0.0  # the brightest 1% (that pixel) left out
+    assert relmse(y, bright) == pytest.approx(99.0**2 / (100.0**2 + 0.01) / 100)
 
 
 def test_non_finite_and_shape_errors():

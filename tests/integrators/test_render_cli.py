@@ -46,8 +46,12 @@ def test_render_is_deterministic_and_seeded(small_render):
     scene, out = small_render
     again = render(scene, spp=2, seed=3, integrator="eyelight")
     assert torch.equal(out["color"], again["color"])
-    other = render(scene, spp=2, seed=4, integrator="eyelight")
-    assert not torch.equal(out["color"], other["color"])
+    other = render(scene, spp=2, seed=4, integrator="eyelight")["color"]
+    # another seed is other noise around the same image: pixels move by 5% on average (seeds 4-7: 4.7-5.2%), the
+    # image mean by 0.6% (0.4-0.7%)
+    mean = float(out["color"].mean())
+    assert 0.02 < float((other - out["color"]).abs().mean()) / mean < 0.1
+    assert abs(float(other.mean()) / mean - 1) < 0.02
 
 
 def test_render_errors(small_render):

@@ -6,7 +6,7 @@ import torch
 import torchrt
 from torchrt.channels import RenderOutput
 from torchrt.cli import main
-from torchrt.execution.sequence import irradiance
+from torchrt.execution.sequence import REFERENCE_SEED_OFFSET, irradiance
 
 SCENE = "scenes/animated_room.json"
 SMALL = {"resolution": [24, 16]}
@@ -19,10 +19,13 @@ def test_frames_have_the_hybrid_pipelines_channels_and_cached_references(tmp_pat
     for name in ("color", "albedo", "normal", "depth", "position", "mesh_id", "emission", "motion"):
         assert name in seq.outputs[0], name
     assert seq.channel("motion").shape == (2, 2, 16, 24)
-    assert float(seq.channel("motion").abs().max()) > 0  # the camera moves
     direct = torchrt.render(torchrt.load_scene(SCENE, frame=4, **SMALL), spp=1, frame=4, max_depth=2)
     assert torch.equal(direct["color"], seq.outputs[1]["color"])  # a frame is the plain render of that frame
-    assert not torch.equal(seq.references[0], seq.outputs[0]["color"])
+    assert torch.equal(direct["motion"], seq.outputs[1]["motion"]) and float(direct["motion"].abs().max()) > 0.1
+    # a reference is the render of its frame at reference_spp with the references' own seed
+    ref = torchrt.render(torchrt.load_scene(SCENE, frame=3, **SMALL), spp=4, frame=3, max_depth=2,
+                         seed=REFERENCE_SEED_OFFSET)  # fmt: skip
+    assert torch.equal(seq.references[0], ref["color"])
     files = sorted(tmp_path.rglob("frame_*.exr"))
     assert len(files) == 2
     again = torchrt.render_sequence(SCENE, [3, 4], spp=1, reference_spp=4, cache_dir=tmp_path, overrides=SMALL,

@@ -23,8 +23,12 @@ def test_deterministic_progressive_and_in_range(name):
     assert torch.equal(a[:, perm], b)  # any lane order
     assert torch.equal(s.get_2d(pix, 7, 4), a[7])  # sample i alone equals sample i of a run (progressive)
     assert float(a.min()) >= 0.0 and float(a.max()) < 1.0 and a.dtype == torch.float32
-    assert not torch.equal(make(name, 16, seed=4).get_2d(pix, 0, 4), a[0])  # the seed matters
-    assert not torch.equal(s.get_2d(pix, 0, 6), a[0])  # dimension pairs differ
+    # another seed and another dimension pair are other, uncorrelated points (measured |r| <= 0.13 on 500 points,
+    # whose standard error is 0.045)
+    for other in (make(name, 16, seed=4).get_2d(pix, 0, 4), s.get_2d(pix, 0, 6)):
+        assert not torch.equal(other, a[0])
+        r = torch.corrcoef(torch.cat([other, a[0]], 1).T.double())
+        assert float(r[0, 2].abs()) < 0.2 and float(r[1, 3].abs()) < 0.2, r
 
 
 @pytest.mark.parametrize("name", SAMPLER_TYPES)

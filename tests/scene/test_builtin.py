@@ -42,7 +42,11 @@ def test_animated_textured_scene_has_varying_albedo_and_motion():
     values = out["albedo"][0, 0][floor]
     assert float(values.max() - values.min()) > 0.4  # the checkerboard, not one colour
     assert float(out["motion"].abs().max()) > 0.1  # the camera moves between frames
-    assert not torch.equal(a.camera.world_from_camera, b.camera.world_from_camera)
+    # the camera's origin moves linearly between the keys at frames 0 and 16 (docs/animation.md)
+    key0, key16 = torch.tensor([-1.8, 1.4, 3.5]), torch.tensor([0.0, 1.5, 3.0])
+    for scene, f in ((a, 3), (b, 4)):
+        origin = scene.camera.world_from_camera[:3, 3].float()
+        torch.testing.assert_close(origin, key0 + f / 16 * (key16 - key0), rtol=0, atol=1e-6)
 
 
 def test_scenes_dir_prefers_the_packaged_copy_and_falls_back_to_the_source_tree(tmp_path):

@@ -24,7 +24,7 @@ render: $(STAMP)
 	$(BIN)/torchrt render demo -o out/demo.exr --png out/demo.png
 
 # The second run: the golden renders and the native-kernel tests again on torch's AVX2 kernels (on an
-# AVX-512 machine the first run takes the AVX-512 ones), so both code paths stay tested; about 25 s.
+# AVX-512 machine the first run takes the AVX-512 ones), so both code paths stay tested; about 25 s on 2 idle cores.
 # Left out on a CPU without AVX2, where torch would be made to run instructions it lacks.
 AVX2_TESTS := tests/test_golden.py tests/geometry/test_native.py tests/lights/test_light_bvh_native.py \
 	tests/denoise/test_native_kernels.py

@@ -21,6 +21,7 @@ from torchrt.camera.orthographic import OrthographicCamera
 from torchrt.camera.perspective import PerspectiveCamera
 from torchrt.geometry.normals import angle_weighted_normals
 from torchrt.sampling.samplers import MITSUBA_SAMPLERS
+from torchrt.scene.defaults import DEFAULT_MAX_DEPTH, DEFAULT_SPP
 from torchrt.scene.scene import Scene, SceneError
 from torchrt.scene.specs import EmitterSpec, MaterialSpec, SpecError, TextureSpec, parse_emitter, parse_material
 from torchrt.scene.transforms import TransformError, interpolate_transform, parse_transform
@@ -197,8 +198,8 @@ def _render_options(d: Any, src: str) -> dict[str, Any]:
     d = _keys(d, {"integrator", "spp", "max_depth", "sampler", "seed", "rr_depth", "hide_emitters"}, src, "render")
     out = {
         "integrator": d.get("integrator", "path"),
-        "spp": _int(d.get("spp", 16), src, "render.spp", 1),
-        "max_depth": d.get("max_depth", 8),
+        "spp": _int(d.get("spp", DEFAULT_SPP), src, "render.spp", 1),
+        "max_depth": d.get("max_depth", DEFAULT_MAX_DEPTH),
         "sampler": d.get("sampler"),
         "seed": _int(d.get("seed", 0), src, "render.seed", 0),
     }
@@ -420,7 +421,7 @@ def _load_bitmaps(spec: MaterialSpec, src: str, path: str, base: Path) -> None:
             pixels = srgb_to_linear(pixels)
         if not bool(torch.isfinite(pixels).all()) or float(pixels.min()) < 0 or float(pixels.max()) > 1:
             raise _fail(src, where, f"{file}: a reflectance texture's values must lie in [0, 1]")
-        tex.params["filename"], tex.params["data"] = str(file), pixels
+        tex.params._fill(filename=str(file), data=pixels)
 
 
 def _add_shape(
@@ -585,9 +586,9 @@ def load_scene(
             file = file if file.is_absolute() else base / file
             if not file.is_file():
                 raise _fail(src, f"emitters[{i}].filename", f"environment map not found: {file}")
-            spec.params["filename"] = str(file)
+            spec.params._fill(filename=str(file))
             if spec.params["to_world"] is not None:
-                spec.params["to_world"] = _transform(spec.params["to_world"], src, f"emitters[{i}].to_world")
+                spec.params._fill(to_world=_transform(spec.params["to_world"], src, f"emitters[{i}].to_world"))
         emitters.append(spec)
     scene.emitters = emitters
     if not shapes and not emitters:

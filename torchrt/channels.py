@@ -22,6 +22,8 @@ channel                 C   meaning
 ``relative_variance``   3   ``variance / (mean^2 + 0.01)``
 ``moments``             2   per-pixel means of the samples' luminance and squared luminance (SVGF's moments)
 ``spp``                 1   samples taken in the pixel
+``nonfinite``           3   samples of the pixel whose colour came out NaN or infinite, per colour channel; such
+                            a sample is dropped whole (it adds black) and counted here
 =====================  ===  ========================================================================================
 
 Pixel coordinates: pixel ``(i, j)`` (row ``i``, column ``j``) has its centre at
@@ -74,7 +76,7 @@ __all__ = [
 #: Channel names and their widths. Integrators fill the ones they make; absent ones are absent.
 CHANNELS: dict[str, int] = {
     "color": 3, "albedo": 3, "normal": 3, "depth": 1, "position": 3, "mesh_id": 1,
-    "emission": 3, "motion": 2, "variance": 3, "relative_variance": 3, "moments": 2, "spp": 1,
+    "emission": 3, "motion": 2, "variance": 3, "relative_variance": 3, "moments": 2, "spp": 1, "nonfinite": 3,
 }  # fmt: skip
 
 #: Rec. 709 luminance of linear RGB.
@@ -85,7 +87,7 @@ Frame = Mapping[str, torch.Tensor]
 
 # Channels that must be finite everywhere; depth and position have their own rules.
 _FINITE = ("color", "albedo", "normal", "mesh_id", "emission", "motion", "variance", "relative_variance",
-           "moments", "spp")  # fmt: skip
+           "moments", "spp", "nonfinite")  # fmt: skip
 
 
 def luminance(rgb: torch.Tensor, dim: int = -1, keepdim: bool = False) -> torch.Tensor:
@@ -123,6 +125,11 @@ def lanes_to_image(x: torch.Tensor, height: int, width: int) -> torch.Tensor:
 class RenderOutput(Mapping[str, torch.Tensor]):
     """A read-only mapping from channel name to a (1,C,H,W) tensor of the contract.
 
+    ``info`` says how the image was made where the renderer knows it (a read-only mapping):
+    ``shading`` (which path tracer ran: ``fused``, ``staged`` or ``tensor``), ``accel`` (the ray
+    queries: ``native`` or ``tensor``) and ``nonfinite`` (the samples dropped for a NaN or infinite
+    colour, per channel R, G, B, over the image).
+
     Raises:
         ValueError: an unknown channel name, or a tensor of the wrong shape.
 
@@ -132,13 +139,23 @@ class RenderOutput(Mapping[str, torch.Tensor]):
         (['color'], torch.Size([1, 3, 2, 2]))
     """
 
-    def __init__(self, channels: Mapping[str, torch.Tensor]) -> None:
+    def __init__(self, channels: Mapping[str, torch.Tensor], info: Mapping[str, object] | None = None) -> None:
         for name, t in channels.items():
             if name not in CHANNELS:
                 raise ValueError(f"unknown channel {name!r}; known channels: {', '.join(CHANNELS)}")
             if t.ndim != 4 or t.shape[0] != 1 or t.shape[1] != CHANNELS[name]:
                 raise ValueError(f"channel {name!r} must be (1,{CHANNELS[name]},H,W), got {list(t.shape)}")
         self._channels = dict(channels)
+        self._info = dict(info or {})
+
+    @property
+    def info(self) -> Mapping[str, object]:
+        """How the image was made (``shading``, ``accel``, ``nonfinite``; empty where unknown)."""
+        return dict(self._info)
+
+    def with_info(self, **info: object) -> RenderOutput:
+        """The same channels with ``info`` entries added (or replaced)."""
+        return RenderOutput(self._channels, {**self._info, **info})
 
     def __getitem__(self, name: str) -> torch.Tensor:
         return self._channels[name]

@@ -32,7 +32,7 @@ MAX_SIDE = 1 << 16
 OPTION_FLAGS = {
     "max_depth": "--max-depth", "rr_depth": "--rr-depth", "light_sampler": "--light-sampler",
     "sphere_sampling": "--sphere-sampling", "strategy": "--strategy", "hide_emitters": "--hide-emitters",
-    "split_lights": "--split-lights", "split_threshold": "--split-threshold",
+    "split_lights": "--split-lights", "split_threshold": "--split-threshold", "shading": "--shading",
 }  # fmt: skip
 NON_FINITE_NOTE = (
     "A finished render is always written: pixels whose value came out NaN or infinite are counted, "
@@ -278,6 +278,14 @@ def render_metadata(
     if integrator == "direct":
         meta["max_depth"] = 2
     meta["clamp"] = args.clamp if args.clamp is not None else "none"
+    info = getattr(out, "info", {})
+    if "shading" in info:
+        meta["shading"] = info["shading"]  # what ran (the option may have said auto)
+    if "accel" in info:
+        meta["accel"] = info["accel"]
+    if "nonfinite" in info:
+        r, g, b = info["nonfinite"]
+        meta["nonfinite_samples"] = f"R {r}, G {g}, B {b} (dropped)"
     taken = out["spp"]
     if args.adaptive is not None:
         meta |= {"adaptive": args.adaptive, "spp_mean": float(taken.mean()), "spp_min": int(taken.min()),
@@ -380,10 +388,15 @@ def _render(args: argparse.Namespace) -> int:
         cam = scene.camera
         rate = float(out["spp"].sum()) / max(elapsed, 1e-9)
         taken = f"{meta['spp_mean']:.1f} spp (adaptive, mean)" if "spp_mean" in meta else f"{spp} spp"
+        shading = f", shading: {out.info['shading']}" if "shading" in out.info else ""
         print(
-            f"{cam.width}x{cam.height}, {taken}, {integrator}, {args.sampler} sampler, rays: {scene.accel}: "
+            f"{cam.width}x{cam.height}, {taken}, {integrator}, {args.sampler} sampler, rays: {scene.accel}{shading}: "
             f"{elapsed:.2f} s ({rate:,.0f} samples/s) -> {', '.join(str(p) for p in written)}"
         )
+        dropped = out.info.get("nonfinite", (0, 0, 0))
+        if any(dropped):
+            print(f"warning: dropped samples whose colour was NaN or infinite: R {dropped[0]}, G {dropped[1]}, "
+                  f"B {dropped[2]} (the nonfinite layer shows where)", file=sys.stderr)  # fmt: skip
     return 0
 
 
@@ -491,6 +504,12 @@ def _render_parser(sub: Any) -> None:
     r.add_argument("--split-threshold", type=float, metavar="E",
                    help=f"path/direct: split light BVH nodes whose splitting error exceeds E in [0, 1] (default "
                         f"{path['split_threshold']})")  # fmt: skip
+    from torchrt.integrators.native_path import SHADING
+
+    r.add_argument("--shading", choices=SHADING,
+                   help="path/direct: how paths are shaded: auto (default: the fused native kernel where it runs, "
+                        "float32 scenes on the native CPU accelerator, else the tensor stages), fused, staged (the "
+                        "tensor loop with native stage kernels) or tensor (the reference; CUDA, float64)")  # fmt: skip
     r.add_argument("--strategy", choices=STRATEGIES,
                    help=f"path/direct: both strategies MIS-weighted or one only (default {path['strategy']})")
     r.add_argument("--adaptive", choices=ADAPTIVE_MODES, help="adaptive sampling: quality (stop at --target) or budget")

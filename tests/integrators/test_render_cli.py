@@ -24,7 +24,7 @@ def test_render_channels_and_contract(small_render):
     _, out = small_render
     assert set(out) == {
         "color", "albedo", "normal", "depth", "position", "mesh_id", "emission", "spp", "variance", "relative_variance",
-        "motion", "moments",
+        "motion", "moments", "nonfinite",
     }
     for name, t in out.items():
         assert t.dtype == torch.float32 and t.shape[0] == 1 and t.shape[2:] == (32, 48), name
@@ -150,14 +150,20 @@ def test_cli_accel_choice_is_reported_and_gives_the_same_image(tmp_path, capsys,
     assert main(["info", "cornell_box"]) == 0
     assert "rays: native kernel, BVH8" in capsys.readouterr().out
     images = {}
-    for accel in ("native", "tensor"):
-        out = tmp_path / f"{accel}.exr"
-        args = ["render", "cornell_box", "--resolution", "16x12", "--spp", "2", "--accel", accel, "-o", str(out)]
+    for accel, shading in (("native", "tensor"), ("tensor", "auto"), ("native", "auto")):
+        out = tmp_path / f"{accel}-{shading}.exr"
+        args = ["render", "cornell_box", "--resolution", "16x12", "--spp", "2", "--accel", accel, "--shading", shading,
+                "-o", str(out)]  # fmt: skip
         assert main(args) == 0
-        assert f"rays: {accel}" in capsys.readouterr().out
-        images[accel] = read_exr(out)
-    for name, value in images["native"].items():
-        assert torch.equal(value, images["tensor"][name]), name
+        ran = "fused" if (accel, shading) == ("native", "auto") else "tensor"
+        assert f"rays: {accel}, shading: {ran}" in capsys.readouterr().out
+        images[accel, ran] = read_exr(out)
+    # the two accelerators answer every query with the same bits, so the same shading gives the same image
+    for name, value in images["native", "tensor"].items():
+        assert torch.equal(value, images["tensor", "tensor"][name]), name
+    # the fused native shading computes the same estimator in float32 with its own rounding
+    for name, value in images["native", "fused"].items():
+        torch.testing.assert_close(value, images["tensor", "tensor"][name], rtol=1e-4, atol=1e-5, msg=name)
 
 
 def _scene_with_sampler(tmp_path, sampler):

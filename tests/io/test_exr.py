@@ -28,6 +28,7 @@ EXPECTED_NAMES = {
     "relative_variance": ("relative_variance.R", "relative_variance.G", "relative_variance.B"),
     "moments": ("moments.M1", "moments.M2"),
     "spp": ("spp.Y",),
+    "nonfinite": ("nonfinite.R", "nonfinite.G", "nonfinite.B"),
 }
 
 F32 = np.finfo(np.float32)

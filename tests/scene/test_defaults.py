@@ -31,7 +31,7 @@ def test_a_scene_file_without_render_options_gets_the_defaults():
 def test_the_path_integrator_falls_back_to_the_same_depth():
     scene = Scene()  # built in code: no render options
     scene.add_sphere([0.0, 0.0, 0.0], 1.0)
-    _, _, options = get_integrator("path").prepare(scene, {}, 1, False)
+    options = get_integrator("path").prepare(scene, {}, 1, False).options
     assert options.max_depth == PathOptions().max_depth == DEFAULT_MAX_DEPTH
 
 

@@ -26,6 +26,8 @@ __all__ = ["FIRST_SAMPLE", "Accumulator", "PassInfo", "Shader", "report_pass"]
 
 #: Channels taken from sample 0 so that they describe one consistent surface per pixel.
 FIRST_SAMPLE = ("depth", "position", "mesh_id")
+#: Channels summed per pixel and output as totals, not means (zeros where no lane had them).
+COUNTS = {"nonfinite": 3}
 
 #: ``shade(pixel, sample index) -> channels``: per-lane (N,C) tensors of one batch of lanes.
 Shader = Callable[[torch.Tensor, torch.Tensor], dict[str, torch.Tensor]]
@@ -188,7 +190,10 @@ class Accumulator:
         if self.cascade is not None:
             out["color"] = self.cascade.estimate()
         for name, total in self.sums.items():
-            out[name] = total / count.clamp(min=1)[:, None]
+            if name not in COUNTS:
+                out[name] = total / count.clamp(min=1)[:, None]
+        for name, channels in COUNTS.items():
+            out[name] = self.sums.get(name, torch.zeros(self.num, channels, dtype=torch.float64, device=self.device))
         out.update(self.first)
         if bool((count > 1).any()):
             var = self.film.variance_of_mean()

@@ -35,6 +35,7 @@ from torchrt.native import load_error as library_load_error
 
 __all__ = [
     "NativeAccel",
+    "TrtAccel",
     "WideBVH",
     "available",
     "build_bvh_native",
@@ -263,6 +264,17 @@ def _any_hit_fake(nodes, prims, kind, ids, root_box, origin, direction, t_min, t
     return origin.new_empty(origin.shape[0], dtype=torch.bool)
 
 
+class TrtAccel(ctypes.Structure):
+    """``TrtAccel`` of ``csrc/rays.h``: a :class:`NativeAccel`'s arrays, for kernels that trace rays themselves."""
+
+    _fields_ = [
+        ("nodes", ctypes.c_void_p), ("root_box", ctypes.c_void_p), ("prims", ctypes.c_void_p),
+        ("kind", ctypes.c_void_p), ("ids", ctypes.c_void_p), ("width", ctypes.c_int32), ("root", ctypes.c_int32),
+        ("has_spheres", ctypes.c_int32), ("stack_size", ctypes.c_int32), ("interleave", ctypes.c_int32),
+        ("near_first", ctypes.c_int32), ("num_prims", ctypes.c_int64),
+    ]  # fmt: skip
+
+
 class NativeAccel:
     """Closest-hit and any-hit queries through the native kernel (``torch.ops.torchrt.*``).
 
@@ -314,6 +326,15 @@ class NativeAccel:
 
     def _args(self) -> tuple[torch.Tensor, ...]:
         return self.wide.nodes, self.prims, self.kind, self.prim_id, self.wide.root_box
+
+    def record(self) -> TrtAccel:
+        """The :class:`TrtAccel` of this accelerator (pointers into its tensors, which it keeps alive)."""
+        w = self.wide
+        return TrtAccel(
+            w.nodes.data_ptr(), w.root_box.data_ptr(), self.prims.data_ptr(), self.kind.data_ptr(),
+            self.prim_id.data_ptr(), w.width, w.root, int(self.has_spheres), w.stack_size, self.interleave,
+            int(self.near_first), self.num_prims,
+        )  # fmt: skip
 
     def _tree(self) -> tuple[int, int, int, bool, int, bool]:
         w = self.wide

@@ -25,10 +25,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 
 from torchrt.integrators.base import ShadingContext
+from torchrt.integrators.native_path import NativePath, resolve_shading, staged_parts, staged_sampler
 from torchrt.integrators.path_stages import (
     bounce_samples,
     emission,
@@ -47,7 +49,10 @@ from torchrt.sampling.samplers import Sampler
 from torchrt.scene.defaults import DEFAULT_MAX_DEPTH
 from torchrt.scene.scene import Scene
 
-__all__ = ["DEFAULT_LIGHT_SAMPLER", "STRATEGIES", "PathIntegrator", "PathOptions", "power_heuristic", "shade_path"]
+__all__ = [
+    "DEFAULT_LIGHT_SAMPLER", "STRATEGIES", "PathIntegrator", "PathOptions", "PreparedPath", "power_heuristic",
+    "shade_path",
+]  # fmt: skip
 
 STRATEGIES = ("mis", "light", "bsdf")
 
@@ -157,10 +162,9 @@ def shade_path(
                 indirect.index_add_(0, lanes, nee.contribution)
         state = scatter(materials, state, vertex, u, depth + 1 >= options.rr_depth)
         depth += 1
-    radiance = torch.nan_to_num(radiance, nan=0.0, posinf=0.0, neginf=0.0)
-    out = {"color": radiance, **gbuf}
+    out = {"color": radiance, **gbuf}  # as summed: non-finite samples are counted and dropped by the shader
     if options.track_indirect:
-        out["indirect"] = torch.nan_to_num(indirect, nan=0.0, posinf=0.0, neginf=0.0)
+        out["indirect"] = indirect
     return out
 
 
@@ -178,8 +182,12 @@ class PathIntegrator:
     ``regularize`` (0, or the GGX roughness given to delta lobes after a non-delta bounce,
     shrinking as ``regularize * spp^(-1/4)``; lesson L16), ``split_lights`` (1; up to this many
     light samples and shadow rays per vertex, one below each node of the light BVH's adaptive
-    split cut, needs ``light_sampler="bvh"``; Conty Estevez and Kulla 2018) and
-    ``split_threshold`` (0.9, the splitting error above which a node is split).
+    split cut, needs ``light_sampler="bvh"``; Conty Estevez and Kulla 2018),
+    ``split_threshold`` (0.9, the splitting error above which a node is split) and ``shading``
+    (``"auto"``: the fused native kernel where it runs, float32 scenes on the native CPU accelerator,
+    else the tensor stages; ``"fused"``, ``"staged"`` (the tensor loop with native stage kernels) or
+    ``"tensor"``; :mod:`torchrt.integrators.native_path`; ``TORCHRT_NATIVE=0`` makes ``auto`` the
+    tensor stages). Every way computes the same estimator; :attr:`PreparedPath.shading` says which one runs.
     """
 
     splits_indirect = True
@@ -190,7 +198,7 @@ class PathIntegrator:
         options: dict[str, object] = {
             "max_depth": None, "rr_depth": 5, "strategy": "mis", "hide_emitters": False,
             "light_sampler": DEFAULT_LIGHT_SAMPLER, "sphere_sampling": "cone", "regularize": 0.0,
-            "split_lights": 1, "split_threshold": DEFAULT_SPLIT_THRESHOLD,
+            "split_lights": 1, "split_threshold": DEFAULT_SPLIT_THRESHOLD, "shading": "auto",
         }  # fmt: skip
         if self.direct:
             del options["max_depth"], options["rr_depth"]
@@ -198,13 +206,16 @@ class PathIntegrator:
 
     def prepare(
         self, scene: Scene, options: Mapping[str, object], spp: int, track_indirect: bool
-    ) -> tuple[LightSet, MaterialTable, PathOptions]:
-        """The scene's light set and material table (made once per scene version) and the :class:`PathOptions`.
+    ) -> PreparedPath:
+        """Everything a render shades with: light set, material table, :class:`PathOptions` and the shading.
+
+        The light set and material table are made once per scene version; the native records of
+        the fused kernel once per render.
 
         Raises:
-            ValueError: an unknown light sampler, sphere sampling or strategy, a ``regularize``
+            ValueError: an unknown light sampler, sphere sampling, strategy or shading, a ``regularize``
                 outside [0, 1], a bad ``hide_emitters`` or ``max_depth``, splitting options out of
-                range or splitting without the light BVH.
+                range or splitting without the light BVH, or a native shading that cannot run here.
         """
         defaults = getattr(scene, "render_options", {}) or {}
         light_sampler = str(options.get("light_sampler", DEFAULT_LIGHT_SAMPLER))
@@ -243,13 +254,40 @@ class PathIntegrator:
             regularize=regularize * spp**-0.25,
             track_indirect=track_indirect,
         )
-        return lights, table, popts
+        shading = resolve_shading(str(options.get("shading", "auto")), scene)
+        native = NativePath(scene, lights, table) if shading == "fused" else None
+        if shading == "staged":
+            lights, table = staged_parts(lights, table)
+        return PreparedPath(lights, table, popts, shading, native)
 
     def shade(
         self, ctx: ShadingContext, origins: torch.Tensor, directions: torch.Tensor, pixel: torch.Tensor,
         index: torch.Tensor,
     ) -> dict[str, torch.Tensor]:  # fmt: skip
-        """:func:`shade_path` with the prepared light set, material table and options."""
-        lights, table, popts = ctx.state
-        return shade_path(ctx.scene, lights, table, origins, directions, ctx.forward, pixel, index, ctx.sampler, popts)
+        """:func:`shade_path` with the prepared light set, material table and options, as prepared to run."""
+        prep: PreparedPath = ctx.state
+        if prep.native is not None:
+            return prep.native.shade(origins, directions, ctx.forward, pixel, index, ctx.sampler, prep.options)
+        sampler = staged_sampler(ctx.sampler) if prep.shading == "staged" else ctx.sampler
+        return shade_path(ctx.scene, prep.lights, prep.materials, origins, directions, ctx.forward, pixel, index,
+                          sampler, prep.options)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class PreparedPath:
+    """What :meth:`PathIntegrator.prepare` makes once per render.
+
+    Attributes:
+        lights: the light set (its stages native for ``staged``).
+        materials: the material table (likewise).
+        options: the :class:`PathOptions`.
+        shading: ``"fused"``, ``"staged"`` or ``"tensor"``: which way the paths are shaded.
+        native: the fused kernel's records (``fused`` only).
+    """
+
+    lights: Any
+    materials: Any
+    options: PathOptions
+    shading: str
+    native: NativePath | None = None
 

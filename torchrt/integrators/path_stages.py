@@ -51,9 +51,13 @@ __all__ = [
 
 
 def power_heuristic(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Veach's power heuristic ``a^2 / (a^2 + b^2)`` of two densities (0 where both are 0)."""
+    """Veach's power heuristic ``a^2 / (a^2 + b^2)`` of two densities (0 where both are 0, 1 where ``a^2`` is infinite).
+
+    The last as pbrt-v4's ``PowerHeuristic``: an infinite density wins outright instead of giving inf/inf.
+    """
     a2, b2 = a * a, b * b
-    return torch.where(a2 + b2 > 0, a2 / (a2 + b2).clamp(min=1e-300), torch.zeros_like(a))
+    w = torch.where(a2 + b2 > 0, a2 / (a2 + b2).clamp(min=1e-300), torch.zeros_like(a))
+    return torch.where(torch.isinf(a2), torch.ones_like(w), w)
 
 
 def trace(scene: Scene, state: PathState, with_uv: bool) -> tuple[torch.Tensor, SurfaceInteraction]:
@@ -171,8 +175,7 @@ def next_event(
     sd = torch.where(fin[:, None], sd, sd_inf)
     t_max = torch.where(fin, t_max, torch.full_like(t_max, math.inf))
     visible = (~scene.occluded(so, sd, t_max)).to(contrib.dtype)[:, None]
-    value = torch.nan_to_num(contrib.index_select(0, test) * visible, nan=0.0, posinf=0.0)
-    return NextEvent(owner.index_select(0, test), value)
+    return NextEvent(owner.index_select(0, test), contrib.index_select(0, test) * visible)
 
 
 def scatter(

@@ -16,6 +16,7 @@ channel        EXR channels
 ``moments``    ``moments.M1``, ``moments.M2`` (mean luminance and mean squared luminance of the samples)
 ``mesh_id``    ``mesh_id.id`` (``id`` is OpenEXR's standard object-id name; stored as float, -1 = none)
 ``spp``        ``spp.Y`` (``Y`` is OpenEXR's standard single-value name)
+``nonfinite``  ``nonfinite.R``, ``nonfinite.G``, ``nonfinite.B`` (dropped non-finite samples per channel)
 other names    ``name.R``, ``name.G``, ``name.B``, ``name.A`` (the first C of them, C in 1..4)
 =============  ======================================================
 
@@ -66,7 +67,7 @@ _NAMED: dict[str, tuple[str, ...]] = {
     "color": _RGB, "albedo": _RGB, "normal": _XYZ, "depth": ("Z",), "position": _XYZ,
     "mesh_id": ("id",), "emission": _RGB, "motion": ("X", "Y"), "moments": ("M1", "M2"), "variance": _RGB,
     "relative_variance": _RGB,
-    "spp": ("Y",),
+    "spp": ("Y",), "nonfinite": _RGB,
 }  # fmt: skip
 
 #: EXR channel suffixes of each known channel (``color`` is written without a layer prefix); a

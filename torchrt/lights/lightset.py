@@ -350,7 +350,7 @@ class LightSet:
             pdf[idx], valid[idx] = torch.where(s.valid, s.pdf, torch.zeros_like(s.pdf)).to(dt), s.valid
             delta[idx], finite[idx] = s.delta, s.finite
         pdf = pdf * pmf
-        valid = valid & (pdf > 0) & torch.isfinite(rad).all(1)
+        valid = valid & (pdf > 0)  # a non-finite radiance stays: the shader counts and drops its sample
         rad = torch.where(valid[:, None], rad, torch.zeros_like(rad))
         return LightSetSample(wi, rad, torch.where(valid, pdf, torch.zeros_like(pdf)), delta & valid, point, normal,
                               finite, valid)  # fmt: skip

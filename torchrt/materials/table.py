@@ -450,7 +450,7 @@ class MaterialTable:
                 out = bsdf.pdf(wo, wi, c).to(out.dtype)
             else:
                 out[idx] = bsdf.pdf(wo[idx], wi[idx], c).to(out.dtype)
-        return torch.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0)
+        return out
 
     def eval_pdf(
         self, mat: torch.Tensor, wo: torch.Tensor, wi: torch.Tensor, with_pdf: bool = True,
@@ -468,8 +468,7 @@ class MaterialTable:
                 f[idx] = bsdf.eval(wo[idx], wi[idx], c).to(f.dtype)
                 if pdf is not None:
                     pdf[idx] = bsdf.pdf(wo[idx], wi[idx], c).to(pdf.dtype)
-        f = torch.nan_to_num(f, nan=0.0, posinf=0.0, neginf=0.0)
-        return f, None if pdf is None else torch.nan_to_num(pdf, nan=0.0, posinf=0.0, neginf=0.0)
+        return f, pdf  # a non-finite value is a bug of a BSDF to fix, never zeroed here
 
     def sample(
         self, mat: torch.Tensor, wo: torch.Tensor, u_lobe: torch.Tensor, u: torch.Tensor, uv: torch.Tensor | None = None

@@ -224,7 +224,9 @@ def render_settings(
         if bar is not None:
             bar.close()
     saver.save()
-    return with_motion(acc.output(height, width), scene, shader.camera)
+    out = with_motion(acc.output(height, width), scene, shader.camera)
+    counts = tuple(int(v) for v in out["nonfinite"].sum((0, 2, 3)).tolist())
+    return out.with_info(shading=shader.shading, accel=scene.accel, nonfinite=counts)
 
 
 def with_motion(out: RenderOutput, scene: Any, camera: Any) -> RenderOutput:
@@ -235,4 +237,4 @@ def with_motion(out: RenderOutput, scene: Any, camera: Any) -> RenderOutput:
 
     prev = getattr(scene, "prev_from_current", None) or None
     motion = motion_vectors(camera, out["position"], out["mesh_id"], prev)
-    return RenderOutput({**dict(out.items()), "motion": motion.to(out["position"].device)})
+    return RenderOutput({**dict(out.items()), "motion": motion.to(out["position"].device)}, out.info)

@@ -6,6 +6,11 @@ integrator's channels (:mod:`torchrt.integrators`), clamping of the colour (less
 indirect part only with ``clamp_indirect_only``), and ``moments`` (the sample's luminance and its
 square, averaged per pixel by the film). Every value is a pure function of the lane, so lanes
 can be shaded in any batches and order.
+
+Non-finite samples are handled here, once, for every integrator: a lane whose colour has a NaN or
+infinite channel is dropped whole (its colour, and its indirect part, become 0, before clamping)
+and counted per channel in ``nonfinite``, which the film sums per pixel (pbrt-v4 and Mitsuba 3
+zero such samples too, and report them). Nothing upstream zeroes a non-finite value.
 """
 
 from __future__ import annotations
@@ -20,7 +25,7 @@ from torchrt.integrators import ShadingContext, get_integrator
 from torchrt.rendering.settings import RenderSettings
 from torchrt.sampling.samplers import Sampler
 
-__all__ = ["Shader"]
+__all__ = ["Shader", "drop_non_finite"]
 
 
 class Shader:
@@ -64,6 +69,7 @@ class Shader:
         o, d = self.camera.generate_rays(pixel, jitter, lens)
         o, d = o.to(scene.dtype), d.to(scene.dtype)
         ch = self.integrator.shade(self.context, o, d, pixel, index)
+        drop_non_finite(ch)
         if s.clamp is not None:
             indirect = ch.pop("indirect", None)
             if s.clamp_indirect_only and indirect is not None:
@@ -71,6 +77,28 @@ class Shader:
             else:
                 ch["color"] = clamp_samples(ch["color"], s.clamp, s.clamp_mode)[0]
         ch.pop("indirect", None)
-        lum = luminance(torch.nan_to_num(ch["color"], nan=0.0, posinf=0.0, neginf=0.0))
+        lum = luminance(ch["color"])
         ch["moments"] = torch.stack([lum, lum * lum], 1)  # averaged per pixel: E[l], E[l^2] (SVGF's moments)
         return ch
+
+    @property
+    def shading(self) -> str:
+        """Which path tracer shades the lanes: ``fused``, ``staged`` or ``tensor`` (other integrators: ``tensor``)."""
+        return str(getattr(self.context.state, "shading", "tensor"))
+
+
+def drop_non_finite(ch: dict[str, torch.Tensor]) -> None:
+    """Drop (zero) the lanes whose colour has a non-finite channel, and count them per channel in ``nonfinite``.
+
+    ``ch`` is changed in place; ``nonfinite`` (N,3) is added only when a lane was dropped (the film
+    treats an absent channel as zeros).
+    """
+    color = ch["color"]
+    bad = ~torch.isfinite(color)
+    if not bool(bad.any()):
+        return
+    dropped = bad.any(1, keepdim=True)
+    ch["color"] = torch.where(dropped, torch.zeros_like(color), color)
+    if "indirect" in ch:
+        ch["indirect"] = torch.where(dropped, torch.zeros_like(ch["indirect"]), ch["indirect"])
+    ch["nonfinite"] = bad.to(color.dtype)

@@ -97,6 +97,7 @@ TOLERANCES: dict[str, Tolerance] = {
     # Counts and ids: decisions, not rounding.
     "spp": EXACT,
     "mesh_id": EXACT,
+    "nonfinite": EXACT,
 }
 
 

@@ -516,7 +516,7 @@ inline Sample sample_chosen(const TrtLights& L, V3 p, int64_t light, float pmf, 
   }
   pdf = valid ? pdf : 0.0f;
   pdf = pdf * pmf;
-  s.valid = valid && pdf > 0.0f && finite3(s.radiance);
+  s.valid = valid && pdf > 0.0f;  // a non-finite radiance stays: the shader counts and drops its sample
   s.radiance = s.valid ? s.radiance : V3{0.0f, 0.0f, 0.0f};
   s.pdf = s.valid ? pdf : 0.0f;
   s.delta = s.delta && s.valid;

@@ -582,7 +582,7 @@ inline void rough_plastic_eval_pdf(const TrtMaterials& ms, const TrtMaterial& m,
 }
 
 // ------------------------------------------------------------------------------------------ dispatch
-// table.py MaterialTable.eval_pdf for one lane (material -1: nothing); non-finite values become 0, as there
+// table.py MaterialTable.eval_pdf for one lane (material -1: nothing)
 inline void eval_pdf(const TrtMaterials& ms, int64_t mat, V3 wo_in, V3 wi_in, float u, float v, V3& f, float& pdf) {
   f = V3{0.0f, 0.0f, 0.0f};
   pdf = 0.0f;
@@ -621,8 +621,6 @@ inline void eval_pdf(const TrtMaterials& ms, int64_t mat, V3 wo_in, V3 wi_in, fl
     default:  // smooth conductor and dielectric: delta lobes only
       break;
   }
-  f = V3{std::isfinite(f.x) ? f.x : 0.0f, std::isfinite(f.y) ? f.y : 0.0f, std::isfinite(f.z) ? f.z : 0.0f};
-  pdf = std::isfinite(pdf) ? pdf : 0.0f;
 }
 
 inline V3 reflect_z(V3 w) { return V3{-w.x, -w.y, w.z}; }

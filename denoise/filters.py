@@ -94,7 +94,10 @@ def _luminance_terms(
     illumination: torch.Tensor, variance: torch.Tensor, sigma_l: float, lum_eps: float
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Luminance of the input and ``-1 / (sigma_l sqrt(g3x3(Var)) + eps_l)`` of the luminance weight."""
-    if illumination.shape[1] == 3 and native.usable(illumination, variance) and not torch.compiler.is_compiling():
+    b, c, h, w = illumination.shape
+    # the kernel needs exactly (B, 3, H, W) and (B, 1, H, W); other shapes broadcast in the tensor code
+    same = tuple(variance.shape) == (b, 1, h, w)
+    if c == 3 and same and native.usable(illumination, variance) and not torch.compiler.is_compiling():
         return native.luminance_terms_native(illumination, variance, sigma_l, lum_eps)
     if illumination.shape[1] == 3:
         lum = luminance(illumination, dim=1, keepdim=True)

@@ -162,12 +162,15 @@ def make_guides(depth: torch.Tensor, normal: torch.Tensor, depth_eps: float = 1e
     """Prepare the edge-stopping features of a frame.
 
     Args:
-        depth: ``(B, 1, H, W)`` view-space z, ``+inf`` where nothing is hit (NaN-free).
-        normal: ``(B, 3, H, W)`` normals (normalised here).
+        depth: ``(B, 1, H, W)`` view-space z, ``+inf`` where nothing is hit (any non-finite value is background).
+        normal: ``(B, 3, H, W)`` normals (normalised here). Either batch may be 1 (broadcast against the other).
         depth_eps: relative ``eps_z`` of the depth weight.
 
     Returns:
-        The :class:`Guides`, in ``depth``'s floating dtype.
+        The :class:`Guides`, in ``depth``'s floating dtype, every tensor of the common batch.
+
+    Raises:
+        ValueError: other shapes (channels, heights or widths that differ, batches that do not broadcast).
 
     Example:
         >>> g = make_guides(torch.tensor([[[[2.0, float("inf")]]]]), torch.tensor([[[[0.0, 0.0]], [[0.0, 0.0]],
@@ -175,7 +178,14 @@ def make_guides(depth: torch.Tensor, normal: torch.Tensor, depth_eps: float = 1e
         >>> g.label.flatten().tolist(), g.depth.flatten().tolist(), g.normal[0, :, 0, 1].tolist()
         ([1.0, 2.0], [2.0, 0.0], [0.0, 0.0, 1.0])
     """
-    if native.usable(depth, normal) and depth.ndim == 4 and normal.shape[1] == 3:
+    bd, bn = depth.shape[0] if depth.ndim else -1, normal.shape[0] if normal.ndim else -1
+    if (depth.ndim != 4 or depth.shape[1] != 1 or normal.ndim != 4 or normal.shape[1] != 3
+            or depth.shape[2:] != normal.shape[2:] or (bd != bn and 1 not in (bd, bn))):  # fmt: skip
+        raise ValueError(f"depth must be (B, 1, H, W) and normal (B, 3, H, W), a batch of 1 broadcast against the "
+                         f"other; got {list(depth.shape)} and {list(normal.shape)}")  # fmt: skip
+    b = bn if bd == 1 else bd
+    depth, normal = depth.expand(b, *depth.shape[1:]), normal.expand(b, *normal.shape[1:])
+    if native.usable(depth, normal):
         return Guides(*native.guides_native(depth, normal, depth_eps))
     dt = depth.dtype if depth.is_floating_point() else torch.float32
     background = ~torch.isfinite(depth)
@@ -189,6 +199,36 @@ def make_guides(depth: torch.Tensor, normal: torch.Tensor, depth_eps: float = 1e
     grad = depth_gradient(z, background)
     eps = (depth_eps * z.abs()).clamp_min(torch.finfo(dt).tiny)
     return Guides(z, grad, n, label, eps)
+
+
+def _check_average_inputs(
+    values: torch.Tensor,
+    guides: Guides,
+    tap_stride: int,
+    variance: torch.Tensor | None,
+    lum: torch.Tensor | None,
+    neg_inv_l: torch.Tensor | None,
+    active: torch.Tensor | None,
+) -> None:
+    """The shapes :func:`edge_aware_average` accepts (ValueError naming the argument otherwise)."""
+    if values.ndim != 4:
+        raise ValueError(f"values must be (B, C, H, W), got {list(values.shape)}")
+    b, _, h, w = values.shape
+    gb = guides.depth.shape[0] if guides.depth.ndim == 4 else -1
+    for name, ch in (("depth", 1), ("gradient", 2), ("normal", 3), ("label", 1), ("depth_eps", 1)):
+        g = getattr(guides, name)
+        if g.ndim != 4 or g.shape[1] != ch or tuple(g.shape[2:]) != (h, w) or g.shape[0] != gb or gb not in (1, b):
+            raise ValueError(f"guides.{name} must be ({b} or 1, {ch}, {h}, {w}) like values {list(values.shape)} "
+                             f"and the other guides, got {list(g.shape)}")  # fmt: skip
+    for name, x in (("variance", variance), ("lum", lum), ("neg_inv_l", neg_inv_l)):
+        if x is not None and tuple(x.shape) != (b, 1, h, w):
+            raise ValueError(f"{name} must have shape {[b, 1, h, w]} like values, got {list(x.shape)}")
+    if (lum is None) != (neg_inv_l is None):
+        raise ValueError("lum and neg_inv_l come together (the luminance weight needs both)")
+    if active is not None and (active.dtype != torch.bool or tuple(active.shape) != (h, w)):
+        raise ValueError(f"active must be an ({h}, {w}) bool mask, got {active.dtype} {list(active.shape)}")
+    if not isinstance(tap_stride, int) or tap_stride < 1:
+        raise ValueError(f"tap_stride must be an int >= 1, got {tap_stride!r}")
 
 
 def edge_aware_average(
@@ -214,8 +254,8 @@ def edge_aware_average(
 
     Args:
         values: ``(B, C, H, W)`` averaged with the weights.
-        guides: the frame's guides.
-        taps: ``(ky, kx, h)`` kernel offsets and weights, without the centre.
+        guides: the frame's guides (of the batch of ``values``, or of batch 1 for every image of it).
+        taps: ``(ky, kx, h)`` kernel offsets and weights, without the centre (none: the result is ``values``).
         center: kernel weight of the centre (its edge weight is 1).
         tap_stride: array pixels per kernel unit.
         depth_scale: ``sigma_z`` times the image pixels per kernel unit (a float or a 0-dim tensor).
@@ -231,14 +271,25 @@ def edge_aware_average(
 
     Returns:
         ``(average, filtered_variance)``; the second is None without ``variance``.
+
+    Raises:
+        ValueError: inputs of other shapes: ``values`` must be 4-D, the guides of its height and width and of
+            its batch or a batch of 1 (broadcast), ``variance``, ``lum`` and ``neg_inv_l`` of ``(B, 1, H, W)``
+            (the last two together), ``tap_stride >= 1``.
     """
-    if not torch.compiler.is_compiling() and native.usable(values, guides.depth, variance, lum, neg_inv_l):
-        return native.edge_aware_native(
-            values, guides.depth, guides.gradient, guides.normal, guides.label, guides.depth_eps, taps, center,
-            tap_stride, float(depth_scale), sigma_n, variance, lum, neg_inv_l, active,
-        )  # fmt: skip
+    _check_average_inputs(values, guides, tap_stride, variance, lum, neg_inv_l, active)
     b, c, h, w = values.shape
-    reach = max(max(abs(ky), abs(kx)) for ky, kx, _ in taps) * tap_stride
+    if values.numel() == 0:
+        return values.clone(), None if variance is None else variance.clone()
+    if guides.depth.shape[0] != b:  # one frame's guides for every image of the batch
+        guides = guides.map(lambda g: g.expand(b, *g.shape[1:]))
+    gs = (guides.depth, guides.gradient, guides.normal, guides.label, guides.depth_eps)
+    if (c > 0 and not torch.compiler.is_compiling() and native.usable(values, *gs, variance, lum, neg_inv_l)
+            and (active is None or active.device.type == "cpu")):  # fmt: skip
+        return native.edge_aware_native(
+            values, *gs, taps, center, tap_stride, float(depth_scale), sigma_n, variance, lum, neg_inv_l, active
+        )
+    reach = max((max(abs(ky), abs(kx)) for ky, kx, _ in taps), default=0) * tap_stride
     parts = [values] + [x for x in (variance, lum) if x is not None]
     vp = pad(torch.cat(parts, dim=1) if len(parts) > 1 else values, reach)
     gp = pad(torch.cat([guides.depth, guides.normal, guides.label], dim=1), reach)

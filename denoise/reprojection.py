@@ -182,7 +182,11 @@ def reproject(
     ):
         if x is not None and tuple(x.shape) != (b, ch, h, w):
             raise ValueError(f"{name} must have shape {[b, ch, h, w]} to match history; got {list(x.shape)}")
-    if native.usable(history, history_len, motion, depth, normal, prev_depth, prev_normal):
+    if b * h * w == 0:  # nothing to read or write
+        none = torch.zeros((b, 1, h, w), dtype=torch.bool, device=history.device)
+        return Reprojection(torch.zeros_like(history), none, torch.zeros_like(history_len))
+    ids_ok = all(x is None or x.device.type == "cpu" for x in (mesh_id, prev_mesh_id))
+    if c > 0 and ids_ok and native.usable(history, history_len, motion, depth, normal, prev_depth, prev_normal):
         out, ok, length = native.reproject_native(
             history, history_len, motion, depth, normal, prev_depth, prev_normal, mesh_id, prev_mesh_id,
             depth_threshold, normal_threshold, min_weight,

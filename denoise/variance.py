@@ -208,5 +208,7 @@ def prefilter_variance(variance: torch.Tensor) -> torch.Tensor:
     k1 = torch.tensor([0.25, 0.5, 0.25], dtype=variance.dtype, device=variance.device)
     kernel = (k1[:, None] * k1[None, :]).view(1, 1, 3, 3)
     b, c, h, w = variance.shape
+    if variance.numel() == 0:  # replicate padding refuses empty images
+        return variance.clone()
     x = F.pad(variance.reshape(b * c, 1, h, w), (1, 1, 1, 1), mode="replicate")
     return F.conv2d(x, kernel).view(b, c, h, w)

@@ -344,8 +344,8 @@ def edge_aware_average(
             e.masked_fill_(tg[:, 4:5] != lab, EXP_MIN)
             wq = e.clamp_(min=EXP_MIN).exp_()
             acc.addcmul_(tv[:, :c], wq, value=hk)
-            if vacc is not None:
-                vacc.addcmul_(tv[:, c : c + 1], wq * wq, value=hk * hk)
+            if vacc is not None:  # (var w) w: an infinite variance stays inf where w * w would underflow to 0
+                vacc.addcmul_(tv[:, c : c + 1] * wq, wq, value=hk * hk)
             wsum.add_(wq, alpha=hk)
         o, vo = acc / wsum, None if vacc is None else vacc / (wsum * wsum)
         if (c0, c1) != (0, w):

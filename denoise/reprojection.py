@@ -112,7 +112,8 @@ def bilinear_taps(motion: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, tor
     prev = pixel_centers(h, w, motion.device, dt) + motion.to(dt) - 0.5
     x0f, y0f = torch.floor(prev[:, 0:1]), torch.floor(prev[:, 1:2])
     ax, ay = prev[:, 0:1] - x0f, prev[:, 1:2] - y0f
-    x0, y0 = x0f.long(), y0f.long()
+    # a NaN, infinite or huge coordinate lands far outside the image (its cast to int64 would be undefined)
+    x0, y0 = (x.double().nan_to_num(-1e9).clamp(-1e9, 1e9).long() for x in (x0f, y0f))
     col = torch.cat([x0, x0 + 1, x0, x0 + 1], dim=1)
     row = torch.cat([y0, y0, y0 + 1, y0 + 1], dim=1)
     weight = torch.cat([(1 - ax) * (1 - ay), ax * (1 - ay), (1 - ax) * ay, ax * ay], dim=1)

@@ -13,6 +13,7 @@
 #include <cstring>
 #include <exception>
 #include <functional>
+#include <limits>
 #include <stdexcept>
 #include <string>
 #include <system_error>
@@ -68,9 +69,12 @@ inline int32_t float_to_bits(float f) {
   return i;
 }
 
-// exp(x) for x in [kExpMin, 0.5]: 2^n e^r with |r| <= ln2 / 2, a degree-6 polynomial for e^r.
+// exp(x) for x in [kExpMin, 0.5]: 2^n e^r with |r| <= ln2 / 2, a degree-6 polynomial for e^r. NaN
+// gives NaN, as torch's exp does, without reaching the int cast (undefined for NaN): std::min and
+// std::max pass a NaN first argument through.
 inline float fast_exp(float x) {
-  x = std::min(std::max(x, kExpMin), 0.5f);
+  const bool nan = !(x == x);
+  x = nan ? 0.0f : std::min(std::max(x, kExpMin), 0.5f);
   // round to nearest by the 1.5 * 2^23 trick (vectorizes where nearbyint does not)
   const float n = (x * 1.44269504088896341f + 12582912.0f) - 12582912.0f;
   const float r = (x - n * 0.693145751953125f) - n * 1.42860682030941723212e-6f;
@@ -81,7 +85,8 @@ inline float fast_exp(float x) {
   p = p * r + 0.5f;
   p = p * r + 1.0f;
   p = p * r + 1.0f;
-  return p * bits_to_float((static_cast<int32_t>(n) + 127) << 23);
+  const float e = p * bits_to_float((static_cast<int32_t>(n) + 127) << 23);
+  return nan ? std::numeric_limits<float>::quiet_NaN() : e;
 }
 
 // log(x) for normal positive x: x = m 2^e with m in [sqrt(1/2), sqrt(2)), log m = 2 atanh(s).
@@ -195,12 +200,13 @@ void tap_weights(const float* __restrict z, const float* __restrict zq, const fl
   }
 }
 
-// Flush-to-zero and denormals-are-zero for the calling thread while it lives (x86): the products of
-// repeated squaring fall far below FLT_MIN, where denormal arithmetic is slow.
+// Flush-to-zero for the calling thread while it lives (x86): the products of repeated squaring fall
+// far below FLT_MIN, where denormal arithmetic is slow. Not denormals-are-zero: a denormal input is
+// rare (no penalty otherwise) and counts as itself, as in torch, so inf times it stays inf.
 struct FlushDenormals {
 #if defined(__SSE__)
   unsigned saved = _mm_getcsr();
-  FlushDenormals() { _mm_setcsr(saved | 0x8040); }
+  FlushDenormals() { _mm_setcsr(saved | 0x8000); }
   ~FlushDenormals() { _mm_setcsr(saved); }
 #endif
 };
@@ -214,9 +220,11 @@ inline void add_weight(float* __restrict acc, const float* __restrict w, float h
   for (int64_t x = x0; x < x1; ++x) acc[x] += w[x] * h;
 }
 
+// (v w) w h2, as the tensor code: w >= exp(-80) is normal, so an infinite v stays infinite (w * w first
+// underflows to 0 for w < 1e-19 and makes inf * 0 = NaN).
 inline void add_weighted_sq(float* __restrict acc, const float* __restrict v, const float* __restrict w, float h2,
                             int64_t x0, int64_t x1) {
-  for (int64_t x = x0; x < x1; ++x) acc[x] += v[x] * (w[x] * w[x]) * h2;
+  for (int64_t x = x0; x < x1; ++x) acc[x] += v[x] * w[x] * w[x] * h2;
 }
 
 void edge_aware_rows(const EdgeArgs& a, int64_t row0, int64_t row1) {
@@ -471,7 +479,9 @@ DN_API int dn_reproject(const float* history, int channels, const float* history
           for (int64_t x = 0; x < W; ++x) {
             const int32_t qx = x0[x] + ox, qy = y0[x] + oy;
             const bool inside = qx >= 0 && qx < W && qy >= 0 && qy < H;
-            const int32_t i = inside ? qy * W + qx : 0;
+            // an outside tap reads the nearest border pixel with weight 0, as the tensor code's clamped
+            // index does (so a NaN or inf there reaches both results alike: 0 * inf is NaN)
+            const int32_t i = std::min(std::max(qy, 0), H - 1) * W + std::min(std::max(qx, 0), W - 1);
             q[x] = i;
             const float zq = pz[i];
             const bool bgq = std::isinf(zq) && zq > 0;

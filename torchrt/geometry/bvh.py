@@ -157,7 +157,7 @@ def build_bvh(
         The flattened :class:`BVH`, on the device of ``lo``.
 
     Raises:
-        ValueError: on a bad option or shape.
+        ValueError: on a bad option or shape, or non-finite boxes.
 
     Example:
         >>> lo = torch.rand(100, 3); bvh = build_bvh(lo, lo + 0.01)
@@ -172,6 +172,9 @@ def build_bvh(
         raise ValueError(f"axes must be one of 'longest', 'all', got {axes!r}")
     if lo.ndim != 2 or lo.shape[1] != 3 or lo.shape != hi.shape:
         raise ValueError(f"lo and hi must both be (P,3), got {list(lo.shape)} and {list(hi.shape)}")
+    if not (bool(torch.isfinite(lo).all()) and bool(torch.isfinite(hi).all())):
+        # a NaN bound would make every node above it unreachable (the slab test fails on NaN)
+        raise ValueError("lo and hi must be finite")
     device = lo.device
     num_prims = lo.shape[0]
     max_nodes = max(2 * num_prims - 1, 1)

@@ -15,7 +15,9 @@ Every rounding that decides a result is the tensor code's (same operations, same
 multiply-add), and the traversal uses the order-free hit rule of :mod:`torchrt.geometry.traversal`,
 so the native and tensor paths return identical ``t``, primitive ids and barycentrics; the tests
 in ``tests/geometry/test_native.py`` hold them to that. Every pointer the kernel receives comes
-from a tensor whose dtype, device, shape and contiguity were checked here first.
+from a tensor whose dtype, device, shape and contiguity were checked here first, and every tree it
+collapses passed :func:`check_tree` (child and leaf indices inside the arrays, no cycles), so no
+input makes it read outside its buffers; boxes must be finite, as for the tensor builder.
 
 Loading, caching and the CPU checks are :mod:`torchrt.native`'s; ``torch.ops.torchrt.closest_hit``
 and ``torch.ops.torchrt.any_hit`` expose the kernel as custom operators for compiled graphs.
@@ -24,6 +26,7 @@ and ``torch.ops.torchrt.any_hit`` expose the kernel as custom operators for comp
 from __future__ import annotations
 
 import ctypes
+import operator
 from dataclasses import dataclass
 
 import torch
@@ -38,6 +41,7 @@ __all__ = [
     "WideBVH",
     "available",
     "build_bvh_native",
+    "check_tree",
     "collapse",
     "load_error",
 ]
@@ -78,6 +82,70 @@ def _ptr(t: torch.Tensor) -> int:
     return t.data_ptr()
 
 
+#: The builder's limit (``trt_build_bvh``) and the leaf encoding's: a 28-bit first slot, counts 1 to 16.
+_MAX_PRIMS = 1 << 40
+_MAX_SLOTS = 1 << 27
+#: Traversal stack entries the kernel allows (``trt_trace``).
+_MAX_STACK = 1 << 20
+#: Deepest binary tree :func:`collapse` accepts (it recurses once per wide level; the builders' trees
+#: of any realistic scene are far shallower).
+_MAX_DEPTH = 1 << 16
+
+
+def _integer(value: object, name: str) -> int:
+    try:
+        return operator.index(value)  # type: ignore[arg-type]
+    except TypeError:
+        raise ValueError(f"{name} must be an integer, got {value!r}") from None
+
+
+def _want(t: torch.Tensor, name: str, dtype: torch.dtype, shape: tuple[int | None, ...]) -> None:
+    """ValueError unless ``t`` is a contiguous CPU tensor of ``dtype`` and ``shape`` (None: any size there)."""
+    ok = t.ndim == len(shape) and all(want is None or got == want for got, want in zip(t.shape, shape, strict=True))
+    if not ok or t.dtype != dtype or t.device.type != "cpu" or not t.is_contiguous():
+        want_s = "x".join("*" if x is None else str(x) for x in shape)
+        layout = "contiguous" if t.is_contiguous() else "strided"
+        raise ValueError(f"native ray queries: {name} must be a contiguous ({want_s}) {dtype} CPU tensor, got "
+                         f"{layout} {list(t.shape)} {t.dtype} on {t.device}")  # fmt: skip
+
+
+def check_tree(bvh: BVH) -> None:
+    """ValueError unless ``bvh``'s arrays form a tree the kernel can collapse and traverse.
+
+    Node ``i`` is a leaf with 1 to 16 slots inside ``order`` (the leaf encoding's 28-bit first slot
+    included), or internal with children ``first[i] > i`` and ``first[i] + 1`` among the nodes (so no
+    walk can loop); the arrays are CPU tensors of matching sizes. Both builders make such trees; a
+    tree edited by hand may not be one, and the kernel would read outside its arrays.
+    """
+    m = bvh.num_nodes
+    for name, t in (("first", bvh.first), ("count", bvh.count), ("order", bvh.order), ("bounds", bvh.bounds)):
+        if t.device.type != "cpu":
+            raise ValueError(f"collapse: bvh.{name} is on {t.device}; the native kernel needs a CPU tree")
+    if bvh.first.dtype != torch.int64 or bvh.count.dtype != torch.int64 or bvh.first.shape != (m,) or \
+            bvh.count.shape != (m,):  # fmt: skip
+        raise ValueError(f"collapse: first and count must be ({m},) int64, got {bvh.first.dtype} "
+                         f"{list(bvh.first.shape)} and {bvh.count.dtype} {list(bvh.count.shape)}")  # fmt: skip
+    b = bvh.bounds
+    if b.ndim != 2 or b.shape[1] != 6 or b.shape[0] < m or not b.is_floating_point():
+        raise ValueError(f"collapse: bounds must be ({m} or more, 6) floats, got {list(bvh.bounds.shape)}")
+    if bvh.depth > _MAX_DEPTH:
+        raise ValueError(f"collapse: a tree of depth {bvh.depth} is deeper than the native kernel takes ({_MAX_DEPTH})")
+    if m == 0:
+        raise ValueError("collapse: a tree needs at least its root node")
+    first, count = bvh.first, bvh.count
+    slots = bvh.order.numel()
+    if slots == 0:  # an empty tree: nothing is read
+        return
+    leaf = count > 0
+    idx = torch.arange(m)
+    bad_leaf = leaf & ((count > 16) | (first < 0) | (first + count > slots))
+    bad_inner = ~leaf & ((count < 0) | (first <= idx) | (first + 1 >= m))
+    if bool(bad_leaf.any()) or bool(bad_inner.any()):
+        i = int(torch.nonzero(bad_leaf | bad_inner)[0, 0])
+        raise ValueError(f"collapse: inconsistent tree at node {i} (first {int(first[i])}, count {int(count[i])}; "
+                         f"{m} nodes, {slots} primitive slots)")  # fmt: skip
+
+
 def build_bvh_native(
     lo: torch.Tensor, hi: torch.Tensor, leaf_size: int, bins: int, traversal_cost: float = 1.0
 ) -> BVH:
@@ -94,13 +162,19 @@ def build_bvh_native(
         The :class:`~torchrt.geometry.bvh.BVH`, tensor for tensor equal to the tensor build's.
     """
     fn = _fn("trt_build_bvh")
+    leaf_size, bins = _integer(leaf_size, "leaf_size"), _integer(bins, "bins")
     if not 1 <= leaf_size <= 16:
         raise ValueError(f"leaf_size must be in 1..16, got {leaf_size}")
     if not 2 <= bins <= 256:
         raise ValueError(f"bins must be in 2..256, got {bins}")
     if (lo.dtype != torch.float32 or hi.dtype != torch.float32 or lo.device.type != "cpu" or hi.device.type != "cpu"
             or lo.shape != hi.shape or lo.ndim != 2 or lo.shape[1] != 3):  # fmt: skip
-        raise ValueError("build_bvh_native needs (P,3) float32 CPU boxes")
+        raise ValueError(f"build_bvh_native needs (P,3) float32 CPU boxes, got {lo.dtype} {list(lo.shape)} on "
+                         f"{lo.device} and {hi.dtype} {list(hi.shape)} on {hi.device}")  # fmt: skip
+    if lo.shape[0] > _MAX_PRIMS:
+        raise ValueError(f"build_bvh_native: {lo.shape[0]} primitives, the kernel takes at most 2^40")
+    if not (bool(torch.isfinite(lo).all()) and bool(torch.isfinite(hi).all())):
+        raise ValueError("lo and hi must be finite")  # as build_bvh: a NaN bound hides its whole subtree
     lo, hi = lo.contiguous(), hi.contiguous()
     p = lo.shape[0]
     if p == 0:
@@ -158,19 +232,20 @@ def collapse(bvh: BVH, width: int = 8) -> WideBVH:
     Width 2 keeps the binary tree (in the kernel's node layout), for comparison.
 
     Raises:
-        ValueError: for a width other than 4 or 8, or a tree beyond the kernel's leaf encoding
-            (more than 2**27 primitive slots).
+        ValueError: for a width other than 2, 4 or 8, a tree that :func:`check_tree` refuses, or a
+            tree beyond the kernel's leaf encoding (more than 2**27 primitive slots).
     """
     fn = _fn("trt_collapse")
     if width not in _NODE_BYTES:
         raise ValueError(f"width must be one of 2, 4, 8; got {width}")
+    check_tree(bvh)
     bounds = bvh.bounds.to(torch.float32).contiguous()
     first, count = bvh.first.contiguous(), bvh.count.contiguous()
     m = bvh.num_nodes
     if bvh.order.numel() == 0:  # an empty scene: nothing to traverse (queries return misses at once)
         return WideBVH(torch.zeros((0, _NODE_BYTES[width]), dtype=torch.uint8), width, 0, bounds[0].clone(), 0)
-    if bounds.shape[0] < m or first.shape != (m,) or count.shape != (m,):
-        raise ValueError(f"collapse: inconsistent tree arrays ({tuple(bounds.shape)}, {m} nodes)")
+    if int(first[count > 0].add(count[count > 0]).max()) > _MAX_SLOTS:
+        raise ValueError("the tree has more than 2**27 primitive slots, beyond the native leaf encoding")
     depth, used_c = ctypes.c_int64(0), ctypes.c_int64(0)
     call(fn, _ptr(bounds), _ptr(first), _ptr(count), m, width, None, ctypes.addressof(depth),
                 ctypes.addressof(used_c))  # fmt: skip
@@ -181,11 +256,38 @@ def collapse(bvh: BVH, width: int = 8) -> WideBVH:
     if used > 0:
         call(fn, _ptr(bounds), _ptr(first), _ptr(count), m, width, _ptr(nodes), ctypes.addressof(depth),
                     ctypes.addressof(used_c))  # fmt: skip
-    if int(count[0]) > 0:
-        root = ~((0 << 4) | (int(count[0]) - 1))
+    if int(count[0]) > 0:  # a leaf root: its code (csrc/rays.cpp leaf_code)
+        root = ~((int(first[0]) << 4) | (int(count[0]) - 1))
     else:
         root = 0
     return WideBVH(nodes, width, root, bounds[0].clone(), int(depth.value))
+
+
+def _check_scene(
+    nodes: torch.Tensor, prims: torch.Tensor, kind: torch.Tensor, ids: torch.Tensor, root_box: torch.Tensor,
+    width: int, root: int, stack_size: int, interleave: int,
+) -> None:  # fmt: skip
+    """ValueError unless the scene tensors are what the kernel reads.
+
+    The node records themselves are trusted: :func:`collapse` wrote them from a tree that
+    :func:`check_tree` accepted (checking them per query would cost a pass over the tree).
+    """
+    if width not in _NODE_BYTES:
+        raise ValueError(f"native ray queries: width must be one of 2, 4, 8; got {width}")
+    _want(nodes, "nodes", torch.uint8, (None, _NODE_BYTES[width]))
+    _want(prims, "prims", torch.float32, (None, 9))
+    p = prims.shape[0]
+    _want(kind, "kind", torch.int64, (p,))
+    _want(ids, "ids", torch.int64, (p,))
+    _want(root_box, "root_box", torch.float32, (6,))
+    if not 0 < stack_size < _MAX_STACK:
+        raise ValueError(f"native ray queries: stack size {stack_size} out of range (a tree too deep?)")
+    if interleave not in (1, 4, 8):
+        raise ValueError(f"native ray queries: interleave must be one of 1, 4, 8; got {interleave}")
+    if root >= 0 and p and root >= nodes.shape[0]:
+        raise ValueError(f"native ray queries: root node {root} of {nodes.shape[0]}")
+    if root < 0 and ((~root & 0xFFFFFFFF) >> 4) + (~root & 15) + 1 > p:
+        raise ValueError(f"native ray queries: the root leaf's slots lie outside the {p} primitives")
 
 
 def _trace_impl(
@@ -194,18 +296,19 @@ def _trace_impl(
     width: int, root: int, stack_size: int, has_spheres: bool, interleave: int, near_first: bool, any_hit: bool,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:  # fmt: skip
     fn = _fn("trt_trace")
-    n = origin.shape[0]
-    rays = (origin.contiguous(), direction.contiguous(), t_min.contiguous(), t_max.contiguous())
-    for x in rays:
+    for x in (origin, direction, t_min, t_max):
         if x.dtype is not torch.float32 or not x.is_cpu:
             raise TypeError(f"native ray queries need float32 CPU tensors, got {x.dtype} on {x.device}")
-    shapes_ok = origin.shape == (n, 3) and rays[1].shape == (n, 3)
-    shapes_ok = shapes_ok and rays[2].shape in ((n,), (1,)) and rays[3].shape in ((n,), (1,))
+    n = origin.shape[0] if origin.ndim else -1
+    shapes_ok = origin.shape == (n, 3) and direction.shape == (n, 3)
+    shapes_ok = shapes_ok and t_min.shape in ((n,), (1,)) and t_max.shape in ((n,), (1,))
     if not shapes_ok:
         raise ValueError(
             "origin and direction must be (N,3), t_min and t_max (N,) or (1,); got "
-            f"{[list(x.shape) for x in rays]}"
+            f"{[list(x.shape) for x in (origin, direction, t_min, t_max)]}"
         )
+    _check_scene(nodes, prims, kind, ids, root_box, width, root, stack_size, interleave)
+    rays = (origin.contiguous(), direction.contiguous(), t_min.contiguous(), t_max.contiguous())
     # The kernel writes every output lane, so the outputs need no initialisation.
     if any_hit:
         occ = torch.empty(n, dtype=torch.bool)
@@ -289,7 +392,14 @@ class NativeAccel:
         interleave: int | None = None,
         near_first: bool = True,
     ) -> None:
+        slots = bvh.order.numel()
+        for name, t, shape in (("prims", prims, (slots, 9)), ("kind", kind, (slots,)), ("prim_id", prim_id, (slots,))):
+            if tuple(t.shape) != shape or t.device.type != "cpu":
+                raise ValueError(f"NativeAccel: {name} must be a CPU tensor of shape {list(shape)} (one row per "
+                                 f"leaf slot of the tree), got {list(t.shape)} on {t.device}")  # fmt: skip
         self.wide = collapse(bvh, DEFAULT_WIDTH if width is None else width)
+        if self.wide.stack_size >= _MAX_STACK:
+            raise ValueError(f"NativeAccel: a tree of {self.wide.depth} wide levels is too deep for the kernel's stack")
         self.prims = prims.to(torch.float32).contiguous()
         self.kind = kind.to(torch.int64).contiguous()
         self.prim_id = prim_id.to(torch.int64).contiguous()

@@ -464,7 +464,10 @@ class Scene:
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Check a query's rays; lanes with a non-finite or zero ray get an empty interval (they miss)."""
         t_max_t = self._check_rays(origins, directions, t_max)
-        t_min_t = torch.as_tensor(t_min, dtype=self.dtype, device=self.device).expand(origins.shape[0]).contiguous()
+        t_min_t = torch.as_tensor(t_min, dtype=self.dtype, device=self.device)
+        if t_min_t.ndim and t_min_t.shape != (origins.shape[0],):  # as the native path's _bound
+            raise ShapeError(f"t_min must be a scalar or have shape [{origins.shape[0]}], got {list(t_min_t.shape)}")
+        t_min_t = t_min_t.expand(origins.shape[0]).contiguous()
         ok = torch.isfinite(origins).all(1) & torch.isfinite(directions).all(1) & (directions != 0).any(1)
         o = torch.where(ok[:, None], origins, torch.zeros_like(origins))
         d = torch.where(ok[:, None], directions, torch.ones_like(directions))

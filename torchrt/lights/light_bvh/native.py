@@ -24,7 +24,7 @@ from torchrt.native import call, function, library
 if TYPE_CHECKING:
     from torchrt.lights.light_bvh.tree import LightBVH
 
-__all__ = ["descend", "leaf_pmf", "sample_split_tree", "split_cut", "split_pmf_tree", "usable"]
+__all__ = ["MAX_SLOTS", "descend", "leaf_pmf", "sample_split_tree", "split_cut", "split_pmf_tree", "usable"]
 
 F64 = torch.float64
 
@@ -39,9 +39,9 @@ class _Tree(ctypes.Structure):
     ]  # fmt: skip
 
 
-def usable(*tensors: torch.Tensor) -> bool:
-    """Whether the native queries apply to these tensors (all on the CPU) on this machine."""
-    if os.environ.get("TORCHRT_LIGHT_BVH_NATIVE", "1") == "0":
+def usable(*tensors: torch.Tensor, slots: int = 1) -> bool:
+    """Whether the native queries apply to these tensors (all on the CPU) and a cut of ``slots`` on this machine."""
+    if os.environ.get("TORCHRT_LIGHT_BVH_NATIVE", "1") == "0" or not 1 <= slots <= MAX_SLOTS:
         return False
     if any(t.device.type != "cpu" for t in tensors):
         return False
@@ -91,9 +91,13 @@ def _nodes(node: torch.Tensor, bvh: LightBVH, num: int, what: str) -> torch.Tens
     return node
 
 
+#: Most slots of a split cut the kernel holds (``trt_lbvh_split_cut``); wider cuts take the tensor code.
+MAX_SLOTS = 64
+
+
 def _slots(m: int) -> int:
-    if not 1 <= int(m) <= 64:
-        raise ValueError(f"light BVH splitting: m must be in 1..64, got {m}")
+    if not 1 <= int(m) <= MAX_SLOTS:
+        raise ValueError(f"light BVH splitting: m must be in 1..{MAX_SLOTS}, got {m}")
     return int(m)
 
 

@@ -80,7 +80,7 @@ def split_cut(
     would never be chosen). The cut depends on ``(p, n)`` only, not on the uniforms.
     """
     p, n = _as_points(p, n)
-    if native.usable(p):
+    if native.usable(p, slots=max_lights):
         return native.split_cut(bvh, p, n, threshold, max_lights)
     num, m = p.shape[0], max_lights
     dev = p.device
@@ -172,10 +172,10 @@ def sample_split(
     pmf = torch.zeros(num, max_lights, dtype=F64, device=dev)
     first = 0
     if n_inf:
-        idx = (u[:, 0] * n_inf).long().clamp(max=n_inf - 1)
+        idx = (u[:, 0] * n_inf).long().clamp(0, n_inf - 1)  # a NaN uniform casts to any integer
         lights[:, 0], pmf[:, 0] = bvh.infinite_lights[idx], 1.0 / n_inf
         first = 1
-    if bvh.num_nodes and native.usable(p):
+    if bvh.num_nodes and native.usable(p, slots=max_lights - first):
         leaf, prob = native.sample_split_tree(bvh, p, n, u, first, threshold, max_lights - first)
         lights[:, first:] = torch.where(leaf >= 0, bvh.light[leaf.clamp(min=0)], -1)
         pmf[:, first:] = prob
@@ -235,7 +235,7 @@ def split_pmf(
     act = (valid & (node >= 0)).nonzero().flatten()
     if act.numel() == 0:
         return out
-    if native.usable(p):
+    if native.usable(p, slots=max_lights - (1 if n_inf else 0)):
         out[act] = native.split_pmf_tree(bvh, node[act], p[act], n[act], threshold, max_lights - (1 if n_inf else 0))
         return out
     cut = split_cut(bvh, p[act], n[act], threshold, max_lights - (1 if n_inf else 0))

@@ -18,8 +18,9 @@ import torch
 import trimesh
 
 from torchrt import Scene, SceneError
+from torchrt.checks import ShapeError
 from torchrt.geometry import native
-from torchrt.geometry.bvh import build_bvh
+from torchrt.geometry.bvh import BVH, build_bvh
 
 
 def test_the_kernel_loads():
@@ -270,6 +271,75 @@ def test_custom_ops_in_a_compiled_graph(gen):
     assert torch.equal(eager[0], compiled[0]) and torch.equal(eager[1], compiled[1])
     direct = torch.ops.torchrt.closest_hit(*acc._args(), o, d, t_min, t_max, *acc._tree())
     assert torch.equal(direct[0], acc.closest(o, d, t_min, t_max)[0])
+
+
+def _edited(bvh, **fields):
+    """``bvh`` with some of its arrays replaced (a tree edited by hand)."""
+    kw = {f: getattr(bvh, f) for f in ("bounds", "first", "count", "order", "depth", "leaf_size")}
+    return BVH(**{**kw, **fields})
+
+
+def test_collapse_refuses_trees_the_kernel_would_read_outside_of(gen):
+    """Each of these crashed (a cycle: stack overflow; a leaf past the slots: a read out of bounds) or was
+    silently wrong (a root leaf of 17) before collapse checked the tree."""
+    lo = torch.rand(40, 3, generator=gen)
+    bvh = build_bvh(lo, lo + 0.1, 2)
+    inner, leaves = (bvh.count == 0).nonzero().flatten(), (bvh.count > 0).nonzero().flatten()
+    cycle = bvh.first.clone()
+    cycle[inner[1]] = inner[1]
+    beyond = bvh.first.clone()
+    beyond[leaves[-1]] = 10**6
+    big = bvh.count.clone()
+    big[leaves[0]] = 17
+    root_leaf = _edited(bvh, bounds=bvh.bounds[:2], first=torch.zeros(1, dtype=torch.int64),
+                        count=torch.tensor([17]), order=bvh.order[:17])  # fmt: skip
+    for bad, match in ((_edited(bvh, first=cycle), "inconsistent tree"), (_edited(bvh, first=beyond), "inconsistent"),
+                       (_edited(bvh, count=big), "inconsistent"), (root_leaf, "inconsistent"),
+                       (_edited(bvh, first=bvh.first.int()), "int64"), (_edited(bvh, bounds=bvh.bounds[:5]), "bounds"),
+                       (_edited(bvh, depth=10**6), "deeper")):  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            native.collapse(bad)
+    with pytest.raises(ValueError, match="prims must be a CPU tensor of shape"):
+        native.NativeAccel(bvh, torch.zeros(39, 9), torch.zeros(40, dtype=torch.int64), torch.arange(40))
+
+
+def test_the_custom_operators_check_every_scene_tensor(gen):
+    """``torch.ops.torchrt.*`` take tensors from any caller: the wrong dtype, width or layout is a ValueError."""
+    acc = _soup(gen, n_tri=50, n_sph=2).native_accel
+    nodes, prims, kind, ids, box = acc._args()
+    tree = acc._tree()
+    o, d, lo, hi = torch.zeros(4, 3), torch.ones(4, 3), torch.zeros(1), torch.ones(1)
+    for args, match in (((nodes, prims.double(), kind, ids, box), "prims"),
+                        ((nodes, prims, kind.int(), ids, box), "kind"), ((nodes, prims, kind, ids[:-1], box), "ids"),
+                        ((nodes[:, :128], prims, kind, ids, box), "nodes"),
+                        ((nodes, prims.t().contiguous().t(), kind, ids, box), "prims"),
+                        ((nodes, prims, kind, ids, box[:3]), "root_box")):  # fmt: skip
+        with pytest.raises(ValueError, match=match):
+            torch.ops.torchrt.closest_hit(*args, o, d, lo, hi, *tree)
+    with pytest.raises(ValueError, match="root node"):
+        torch.ops.torchrt.any_hit(nodes, prims, kind, ids, box, o, d, lo, hi, tree[0], 10**6, *tree[2:])
+    with pytest.raises(ValueError, match=r"\(N,3\)"):
+        acc.closest(torch.zeros(3), torch.ones(3), lo, hi)
+
+
+def test_both_builders_refuse_non_finite_boxes():
+    lo = torch.zeros(4, 3)
+    hi = torch.ones(4, 3)
+    hi[2, 1] = float("nan")
+    for build in (build_bvh, lambda a, b: native.build_bvh_native(a, b, 2, 16)):
+        with pytest.raises(ValueError, match="finite"):
+            build(lo, hi)
+        with pytest.raises(ValueError, match="finite"):
+            build(lo - float("inf"), lo)
+
+
+def test_a_t_min_of_another_length_is_refused_on_both_paths(gen):
+    scene = _soup(gen, n_tri=20, n_sph=1)
+    o, d = torch.zeros(5, 3), torch.ones(5, 3)
+    for s in (scene, _twin(scene)):
+        for t_min in (torch.zeros(1), torch.zeros(4)):
+            with pytest.raises(ShapeError, match="t_min"):
+                s.trace(o, d, t_min=t_min)
 
 
 def test_accel_choice_and_errors(gen, monkeypatch):

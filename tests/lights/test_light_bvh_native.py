@@ -94,3 +94,26 @@ def test_splitting_matches_the_tensor_code(monkeypatch, threshold, max_lights, n
     oa, ob = _both(monkeypatch, lambda: bvh.split_pmf(p, n, other, threshold, max_lights))
     torch.testing.assert_close(oa, ob, rtol=1e-12, atol=0.0)
     assert math.isfinite(float(oa.sum()))
+
+
+def test_cuts_wider_than_the_kernel_take_the_tensor_code(monkeypatch):
+    """65 slots: the native wrapper refuses them, so the CPU path must not call it (it raised before)."""
+    bvh = LightBVH.build(_lights(300, 1))
+    p, n = _points(64, seed=9)
+    u = torch.stack([_u(64, 61, d) for d in range(66)], 1)
+    ca, cb = _both(monkeypatch, lambda: bvh.split_cut(p, n, 0.0, 65))
+    assert torch.equal(ca, cb) and int((ca >= 0).sum(1).max()) > 64
+    (la, pa, _), (lb, pb, _) = _both(monkeypatch, lambda: bvh.sample_split(p, n, u, 0.0, 66))
+    assert torch.equal(la, lb)
+    torch.testing.assert_close(pa, pb, rtol=1e-12, atol=0.0)
+    sa, sb = _both(monkeypatch, lambda: bvh.split_pmf(p, n, la[:, 3].clamp(min=0), 0.0, 66))
+    torch.testing.assert_close(sa, sb, rtol=1e-12, atol=0.0)
+
+
+def test_a_nan_uniform_picks_a_valid_infinite_light(monkeypatch):
+    bvh = LightBVH.build(_lights(20, 2))
+    p, n = _points(4, seed=2)
+    u = torch.full((4, 3), float("nan"), dtype=F64)
+    (la, pa, _), (lb, pb, _) = _both(monkeypatch, lambda: bvh.sample_split(p, n, u, 0.5, 3))
+    assert torch.equal(la, lb) and bool(torch.isin(la[:, 0], bvh.infinite_lights).all())
+    torch.testing.assert_close(pa, pb, rtol=1e-12, atol=0.0, equal_nan=True)

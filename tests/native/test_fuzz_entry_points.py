@@ -446,16 +446,17 @@ def bvh_inputs(draw: st.DrawFn) -> Case:
         "hi": hi,
         "leaf_size": draw(st.sampled_from([1, 2, 4, 8, 16])),
         "bins": draw(st.sampled_from([2, 4, 16, 32])),
+        "traversal_cost": draw(st.sampled_from([1.0, 1.0, 0.0, -1.0, NAN, INF])),
     }
 
 
 def _build_native(case: Case) -> tuple[Any, ...]:
-    bvh = geo_native.build_bvh_native(case["lo"], case["hi"], case["leaf_size"], case["bins"])
+    bvh = geo_native.build_bvh_native(case["lo"], case["hi"], case["leaf_size"], case["bins"], case["traversal_cost"])
     return bvh.bounds, bvh.first, bvh.count, bvh.order, bvh.depth, bvh.leaf_size
 
 
 def _build_tensor(case: Case) -> tuple[Any, ...]:
-    bvh = build_bvh(case["lo"], case["hi"], case["leaf_size"], case["bins"])
+    bvh = build_bvh(case["lo"], case["hi"], case["leaf_size"], case["bins"], case["traversal_cost"])
     return bvh.bounds, bvh.first, bvh.count, bvh.order, bvh.depth, bvh.leaf_size
 
 

@@ -46,7 +46,7 @@ untouched, so only active pixels are compared; the ray builders refuse non-finit
 paths (a NaN bound hides its subtree from the tensor traversal).
 
 The default suite draws :data:`EXAMPLES` examples per entry point (deterministically: the same
-examples on every run; about 20 s on 2 cores for all of them); ``TORCHRT_FUZZ=N`` draws N random
+examples on every run; 12 s for all of them on 2 cores); ``TORCHRT_FUZZ=N`` draws N random
 ones instead, and the ``slow`` test :func:`test_entry_point_many` draws 400 per entry point.
 ``scripts/sanitize_native.py`` runs this module against AddressSanitizer and UBSan builds of the
 libraries, which also catch an out-of-bounds read that happens to give the right answer.
@@ -86,7 +86,7 @@ NAN, INF = float("nan"), float("inf")
 #: ``TORCHRT_FUZZ=N`` draws N random examples per entry point instead of the fixed default few.
 SCALE = int(os.environ.get("TORCHRT_FUZZ", "0"))
 #: Examples per entry point in the default suite.
-EXAMPLES = 60
+EXAMPLES = 100
 
 
 # ------------------------------------------------------------------------------------------ helpers

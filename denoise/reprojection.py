@@ -112,7 +112,8 @@ def bilinear_taps(motion: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, tor
     prev = pixel_centers(h, w, motion.device, dt) + motion.to(dt) - 0.5
     x0f, y0f = torch.floor(prev[:, 0:1]), torch.floor(prev[:, 1:2])
     ax, ay = prev[:, 0:1] - x0f, prev[:, 1:2] - y0f
-    x0, y0 = x0f.long(), y0f.long()
+    # a NaN, infinite or huge coordinate lands far outside the image (its cast to int64 would be undefined)
+    x0, y0 = (x.double().nan_to_num(-1e9).clamp(-1e9, 1e9).long() for x in (x0f, y0f))
     col = torch.cat([x0, x0 + 1, x0, x0 + 1], dim=1)
     row = torch.cat([y0, y0, y0 + 1, y0 + 1], dim=1)
     weight = torch.cat([(1 - ax) * (1 - ay), ax * (1 - ay), (1 - ax) * ay, ax * ay], dim=1)
@@ -182,7 +183,11 @@ def reproject(
     ):
         if x is not None and tuple(x.shape) != (b, ch, h, w):
             raise ValueError(f"{name} must have shape {[b, ch, h, w]} to match history; got {list(x.shape)}")
-    if native.usable(history, history_len, motion, depth, normal, prev_depth, prev_normal):
+    if b * h * w == 0:  # nothing to read or write
+        none = torch.zeros((b, 1, h, w), dtype=torch.bool, device=history.device)
+        return Reprojection(torch.zeros_like(history), none, torch.zeros_like(history_len))
+    ids_ok = all(x is None or x.device.type == "cpu" for x in (mesh_id, prev_mesh_id))
+    if c > 0 and ids_ok and native.usable(history, history_len, motion, depth, normal, prev_depth, prev_normal):
         out, ok, length = native.reproject_native(
             history, history_len, motion, depth, normal, prev_depth, prev_normal, mesh_id, prev_mesh_id,
             depth_threshold, normal_threshold, min_weight,

@@ -81,7 +81,7 @@ class Splitting:
         would never be chosen). The cut depends on ``(p, n)`` only, not on the uniforms.
         """
         p, n = _as_points(p, n)
-        if native.usable(p):
+        if native.usable(p, slots=max_lights):
             return native.split_cut(self, p, n, threshold, max_lights)
         num, m = p.shape[0], max_lights
         dev = p.device
@@ -171,10 +171,10 @@ class Splitting:
         pmf = torch.zeros(num, max_lights, dtype=F64, device=dev)
         first = 0
         if n_inf:
-            idx = (u[:, 0] * n_inf).long().clamp(max=n_inf - 1)
+            idx = (u[:, 0] * n_inf).long().clamp(0, n_inf - 1)  # a NaN uniform casts to any integer
             lights[:, 0], pmf[:, 0] = self.infinite_lights[idx], 1.0 / n_inf
             first = 1
-        if self.num_nodes and native.usable(p):
+        if self.num_nodes and native.usable(p, slots=max_lights - first):
             leaf, prob = native.sample_split_tree(self, p, n, u, first, threshold, max_lights - first)
             lights[:, first:] = torch.where(leaf >= 0, self.light[leaf.clamp(min=0)], -1)
             pmf[:, first:] = prob
@@ -232,7 +232,7 @@ class Splitting:
         act = (valid & (node >= 0)).nonzero().flatten()
         if act.numel() == 0:
             return out
-        if native.usable(p):
+        if native.usable(p, slots=max_lights - (1 if n_inf else 0)):
             m = max_lights - (1 if n_inf else 0)
             out[act] = native.split_pmf_tree(self, node[act], p[act], n[act], threshold, m)
             return out

@@ -13,7 +13,8 @@ them, for the staged path and the tests) inline the same functions.
 ``-ffp-contract=off`` is part of the kernels' exactness contract (no fused multiply-add, so every
 rounding is the one the source spells, on every instruction set); ``-ffast-math`` must never be
 added. ``-fno-trapping-math`` and ``-fno-math-errno`` change no result; they let the compiler turn
-selects into vector blends and call no ``errno``-setting ``sqrt``.
+selects into vector blends and call no ``errno``-setting ``sqrt``. ``-fopenmp-simd`` reads the
+``#pragma omp simd`` of the loops written to vectorize (no OpenMP runtime is linked).
 """
 
 NAME = "kernels"
@@ -23,6 +24,7 @@ SOURCES = [
     "geometry/csrc/rays.cpp",
     "lights/csrc/light_bvh.cpp",
     "sampling/csrc/samplers.cpp",
+    "camera/csrc/camera.cpp",
     "scene/csrc/interaction.cpp",
     "materials/csrc/bsdf.cpp",
     "lights/csrc/lights.cpp",
@@ -35,14 +37,16 @@ HEADERS = [
     "lights/csrc/light_bvh.h",
     "lights/csrc/lights.h",
     "sampling/csrc/samplers.h",
+    "camera/csrc/camera.h",
     "scene/csrc/interaction.h",
     "materials/csrc/bsdf.h",
 ]
 INCLUDE_DIRS = [
-    "native/csrc", "geometry/csrc", "lights/csrc", "sampling/csrc", "scene/csrc", "materials/csrc",
+    "native/csrc", "geometry/csrc", "lights/csrc", "sampling/csrc", "camera/csrc", "scene/csrc", "materials/csrc",
 ]  # fmt: skip
 COMPILE_ARGS = [
     "-O3", "-std=c++17", "-ffp-contract=off", "-fno-math-errno", "-fno-trapping-math", "-fvisibility=hidden",
+    "-fopenmp-simd",
 ]  # fmt: skip
 #: Tried first, in order, then the portable build (no instruction-set flag).
 NATIVE_ARGS = [["-march=native"]]

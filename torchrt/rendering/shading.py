@@ -1,7 +1,9 @@
 """The per-lane shader of a render: camera rays, the integrator, clamping, and the luminance moments.
 
 A lane is a (pixel, sample index) pair. :class:`Shader` turns a batch of lanes into per-lane
-channels: the camera's ray for the sample's jitter and lens values (sampler dimensions 0-3), the
+channels: the camera's ray for the sample's jitter and lens values (sampler dimensions 0-3; drawn
+and generated in one native call when the path tracer shades natively, see
+:mod:`torchrt.camera.native`), the
 integrator's channels (:mod:`torchrt.integrators`), clamping of the colour (lesson L14; of the
 indirect part only with ``clamp_indirect_only``), and ``moments`` (the sample's luminance and its
 square, averaged per pixel by the film). Every value is a pure function of the lane, so lanes
@@ -19,6 +21,7 @@ from typing import Any
 
 import torch
 
+from torchrt.camera.native import camera_rays
 from torchrt.channels import luminance
 from torchrt.film.fireflies import clamp_samples
 from torchrt.integrators import ShadingContext, get_integrator
@@ -65,9 +68,11 @@ class Shader:
     def __call__(self, pixel: torch.Tensor, index: torch.Tensor) -> dict[str, torch.Tensor]:
         """Per-lane (N,C) channels of lanes ``(pixel[i], index[i])``."""
         s, scene = self.settings, self.scene
-        jitter, lens = self.sampler.get_2d(pixel, index, 0), self.sampler.get_2d(pixel, index, 2)
-        o, d = self.camera.generate_rays(pixel, jitter, lens)
-        o, d = o.to(scene.dtype), d.to(scene.dtype)
+        rays = camera_rays(self.camera, self.sampler, pixel, index) if self.shading != "tensor" else None
+        if rays is None:
+            jitter, lens = self.sampler.get_2d(pixel, index, 0), self.sampler.get_2d(pixel, index, 2)
+            rays = self.camera.generate_rays(pixel, jitter, lens)
+        o, d = rays[0].to(scene.dtype), rays[1].to(scene.dtype)
         ch = self.integrator.shade(self.context, o, d, pixel, index)
         drop_non_finite(ch)
         if s.clamp is not None:

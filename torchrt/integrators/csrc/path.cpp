@@ -56,6 +56,32 @@ struct TrtPathOutputs {  // (N, C) float32 arrays; indirect may be null
 };
 }
 
+// Stage timers for profiling builds (-DTRT_PATH_PROFILE): cycles per stage, summed over threads and
+// read by trt_path_profile. Off in the normal build (the macros compile to nothing).
+#ifdef TRT_PATH_PROFILE
+#include <atomic>
+#include <x86intrin.h>
+namespace {
+std::atomic<uint64_t> g_stage_cycles[8];
+struct StageTimer {
+  int stage;
+  uint64_t t0;
+  explicit StageTimer(int s) : stage(s), t0(__rdtsc()) {}
+  ~StageTimer() { g_stage_cycles[stage] += __rdtsc() - t0; }
+};
+}  // namespace
+#define TRT_STAGE(k) StageTimer trt_stage_timer_##k(k)
+TRT_API int trt_path_profile(double* out, int reset) {
+  for (int k = 0; k < 8; ++k) {
+    out[k] = static_cast<double>(g_stage_cycles[k].load());
+    if (reset) g_stage_cycles[k] = 0;
+  }
+  return 0;
+}
+#else
+#define TRT_STAGE(k)
+#endif
+
 namespace {
 
 using trt::V3;
@@ -78,8 +104,8 @@ inline V3 face_forward(V3 n, V3 w) { return trt::dot(n, w) < 0.0f ? -n : n; }
 // path_stages.py power_heuristic, with pbrt-v4's answer 1 where a^2 overflows
 inline float power_heuristic(float a, float b) {
   const float a2 = a * a, b2 = b * b;
-  if (std::isinf(a2)) return 1.0f;
-  return a2 + b2 > 0.0f ? a2 / trt::clamp_min(a2 + b2, 0.0f) : 0.0f;
+  const float w = a2 + b2 > 0.0f ? a2 / trt::clamp_min(a2 + b2, 0.0f) : 0.0f;
+  return a2 == INFINITY ? 1.0f : w;  // a select, not a branch: the loops that call it vectorize
 }
 
 inline float max3_nan(V3 v) {  // torch.amax: NaN propagates
@@ -121,7 +147,7 @@ struct Vertices {
   explicit Vertices(int64_t cap) : p(3 * cap), ng(3 * cap), ns(3 * cap), s(3 * cap), t(3 * cap), wo(3 * cap),
                                    uv(2 * cap), u(8 * cap), mat(cap), delta_only(cap) {}
   std::vector<float> p, ng, ns, s, t, wo, uv;
-  std::vector<float> u;  // the bounce's sample values (path_state.py BounceSamples), 8 per vertex
+  std::vector<float> u;  // the bounce's sample values (path_state.py BounceSamples): value k of vertex i at k * cap + i
   std::vector<int64_t> mat;
   std::vector<uint8_t> delta_only;
 };
@@ -183,10 +209,15 @@ void shade_chunk(const Scene& sc, const float* origin, const float* direction, c
   for (int depth = 0; P.n > 0; ++depth) {
     const int dim = opt.camera_dims + depth * opt.bounce_dims;
     // ---- trace (path_stages.trace)
+    {
+    TRT_STAGE(0);
     trt::rays::trace_batch(*sc.accel, P.o.data(), P.d.data(), &kZero, 0, &kInf, 0, P.n, false, w.t.data(),
                            w.prim.data(), w.bary.data(), nullptr);
+    }
     // ---- emission (path_stages.emission) and the compaction to surface vertices (surface_vertex)
     int64_t live = 0;
+    {
+    TRT_STAGE(1);
     for (int64_t i = 0; i < P.n; ++i) {
       const V3 o = load3(&P.o[3 * i]), d = load3(&P.d[3 * i]);
       const trt::scene::Interaction si =
@@ -244,19 +275,26 @@ void shade_chunk(const Scene& sc, const float* origin, const float* direction, c
       V.uv[2 * live] = si.u, V.uv[2 * live + 1] = si.v;
       V.mat[live] = mat;
       V.delta_only[live] = trt::bsdf::delta_only(mats, mat) ? 1 : 0;
-      trt::samplers::pairs(*sc.sampler, P.pixel[live], P.index[live], dim, 4, &V.u[8 * live]);
       ++live;
+    }
+    }
+    {
+      TRT_STAGE(2);
+      trt::samplers::pairs_soa(*sc.sampler, P.pixel.data(), P.index.data(), live, dim, 4, V.u.data(), w.cap);
     }
     P.n = live;
     if (live == 0) break;
     // ---- next-event estimation (path_stages.next_event)
     S.n = 0;
     if (use_light) {
+      {
+      TRT_STAGE(3);
+      const int64_t cap = w.cap;
       for (int64_t i = 0; i < P.n; ++i) {
-        const float* u = &V.u[8 * i];
+        const float u_sel = V.u[i], u0 = V.u[2 * cap + i], u1 = V.u[3 * cap + i];
         const V3 p = load3(&V.p[3 * i]), ns = load3(&V.ns[3 * i]), ng = load3(&V.ng[3 * i]);
         const V3 s = load3(&V.s[3 * i]), t = load3(&V.t[3 * i]), wo = load3(&V.wo[3 * i]);
-        const int count = trt::lights::sample_li_split(lights, p, ns, u[0], u[2], u[3], w.slots.data(), w.cut);
+        const int count = trt::lights::sample_li_split(lights, p, ns, u_sel, u0, u1, w.slots.data(), w.cut);
         for (int j = 0; j < count; ++j) {
           const trt::lights::Sample& ls = w.slots[j];
           const V3 wl{trt::dot(ls.wi, s), trt::dot(ls.wi, t), trt::dot(ls.wi, ns)};
@@ -287,9 +325,14 @@ void shade_chunk(const Scene& sc, const float* origin, const float* direction, c
           S.lane[k] = P.lane[i];
         }
       }
+      }
       if (S.n) {
+        {
+        TRT_STAGE(4);
         trt::rays::trace_batch(*sc.accel, S.o.data(), S.d.data(), &kZero, 0, S.tmax.data(), 1, S.n, true, nullptr,
                                nullptr, nullptr, S.occ.data());
+        }
+        TRT_STAGE(5);
         for (int64_t k = 0; k < S.n; ++k) {
           const float vis = S.occ[k] ? 0.0f : 1.0f;
           const float* v = &S.value[3 * k];
@@ -306,17 +349,22 @@ void shade_chunk(const Scene& sc, const float* origin, const float* direction, c
     // ---- BSDF sampling, Russian roulette and the next rays (path_stages.scatter)
     const bool roulette = depth + 1 >= opt.rr_depth;
     live = 0;
+    TRT_STAGE(6);
+    const int64_t cap = w.cap;
     for (int64_t i = 0; i < P.n; ++i) {
-      const float* u = &V.u[8 * i];
+      const float u_rr = V.u[6 * cap + i];
       const V3 wo = load3(&V.wo[3 * i]);
-      const trt::bsdf::Sample bs = trt::bsdf::sample(mats, V.mat[i], wo, u[1], u[4], u[5], V.uv[2 * i], V.uv[2 * i + 1]);
+      const trt::bsdf::Sample bs = trt::bsdf::sample(mats, V.mat[i], wo, V.u[cap + i], V.u[4 * cap + i],
+                                                     V.u[5 * cap + i], V.uv[2 * i], V.uv[2 * i + 1]);
       V3 beta = load3(&P.beta[3 * i]) * bs.weight;
       const V3 s = load3(&V.s[3 * i]), t = load3(&V.t[3 * i]), ns = load3(&V.ns[3 * i]);
       const V3 wi = (bs.wi.x * s + bs.wi.y * t) + bs.wi.z * ns;
       bool go = bs.valid && (beta.x > 0.0f || beta.y > 0.0f || beta.z > 0.0f);
+      const float pdf = bs.pdf;
+      const bool delta = bs.delta;
       if (roulette) {
         const float q = trt::clamp_max(max3_nan(beta), 0.95f);
-        const bool survive = u[6] < q;
+        const bool survive = u_rr < q;
         beta = beta / trt::clamp_min(q, 1e-30f);
         go = go && survive;
       }
@@ -324,14 +372,13 @@ void shade_chunk(const Scene& sc, const float* origin, const float* direction, c
       const V3 p = load3(&V.p[3 * i]), ng = load3(&V.ng[3 * i]);
       P.move(i, live);
       store3(&P.beta[3 * live], beta);
-      P.rough[live] = P.rough[live] || !bs.delta;
+      P.rough[live] = P.rough[live] || !delta;
       store3(&P.o[3 * live], offset_origin(p, face_forward(ng, wi)));
       store3(&P.d[3 * live], wi);
       store3(&P.prev_p[3 * live], p);
       store3(&P.prev_n[3 * live], ns);
-      P.prev_pdf[live] = bs.pdf;
-      P.prev_delta[live] = bs.delta ? 1 : 0;
-      // the vertex arrays are rebuilt by the next bounce; P.move only carries the path
+      P.prev_pdf[live] = pdf;
+      P.prev_delta[live] = delta ? 1 : 0;
       ++live;
     }
     P.n = live;

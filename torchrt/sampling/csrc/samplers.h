@@ -60,6 +60,7 @@ inline uint32_t owen_scramble(uint32_t x, uint32_t seed) { return reverse_bits(l
 // The second Sobol dimension: the Pascal matrix mod 2 times the index (lowdiscrepancy.py _SOBOL_DIM1).
 inline uint32_t sobol_dim1(uint32_t index) {
   uint32_t y = 0, v = 1u << 31;
+#pragma GCC unroll 32
   for (int k = 0; k < 32; ++k) {
     y ^= (0u - ((index >> k) & 1u)) & v;
     v ^= v >> 1;
@@ -224,6 +225,54 @@ inline void pair(const TrtSampler& s, int64_t pixel, int64_t index, int dim, flo
 // Sampler.get_pairs: `count` pairs from `dim` (2 count values)
 inline void pairs(const TrtSampler& s, int64_t pixel, int64_t index, int dim, int count, float* out) {
   for (int k = 0; k < count; ++k) pair(s, pixel, index, dim + 2 * k, out + 2 * k);
+}
+
+// Sampler.get_pairs for lanes [0, n), structure of arrays: dimension dim + k of lane i at
+// out[k * stride + i] (k < 2 count). The same bits as pairs(); the independent, Sobol and pmj02
+// samplers run as loops over the lanes that the compiler vectorizes (the per-dimension hashes are
+// computed once per call), the others lane by lane.
+inline void pairs_soa(const TrtSampler& s, const int64_t* pixel, const int64_t* index, int64_t n, int dim, int count,
+                      float* out, int64_t stride) {
+  if (s.kind == kIndependent) {
+    for (int k = 0; k < 2 * count; ++k) {
+      const uint32_t first = pcg(s.seed * 0x9E3779B9u + static_cast<uint32_t>(dim + k));
+      float* o = out + k * stride;
+#pragma omp simd
+      for (int64_t i = 0; i < n; ++i) {
+        const uint64_t px = static_cast<uint64_t>(pixel[i]);
+        const uint32_t p = static_cast<uint32_t>(px) ^ static_cast<uint32_t>(px >> 32);
+        const uint32_t h = pcg(pcg(first ^ static_cast<uint32_t>(index[i])) ^ p);
+        o[i] = unit_float(h);
+      }
+    }
+    return;
+  }
+  if (s.kind == kSobol || s.kind == kPmj02) {
+    const bool shuffle = s.kind == kSobol;
+    for (int k = 0; k < count; ++k) {
+      const uint32_t d = static_cast<uint32_t>(dim + 2 * k);
+      const uint32_t base = s.seed * 0x9E3779B9u + d * 0x85EBCA6Bu;
+      const uint32_t c3 = pcg(base + 3u), c4 = pcg(base + 4u), c5 = pcg(base + 5u);
+      float* ox = out + (2 * k) * stride;
+      float* oy = out + (2 * k + 1) * stride;
+#pragma omp simd
+      for (int64_t i = 0; i < n; ++i) {
+        const uint64_t px = static_cast<uint64_t>(pixel[i]);
+        const uint32_t ph = pcg(static_cast<uint32_t>(px)) ^ static_cast<uint32_t>(px >> 32);
+        uint32_t i32 = static_cast<uint32_t>(index[i]);
+        const uint32_t shuffled = owen_scramble(i32, pcg(ph ^ c3));
+        i32 = shuffle ? shuffled : i32;
+        ox[i] = unit_float(owen_scramble(reverse_bits(i32), pcg(ph ^ c4)));
+        oy[i] = unit_float(owen_scramble(sobol_dim1(i32), pcg(ph ^ c5)));
+      }
+    }
+    return;
+  }
+  float v[128];
+  for (int64_t i = 0; i < n; ++i) {
+    pairs(s, pixel[i], index[i], dim, count, v);
+    for (int k = 0; k < 2 * count; ++k) out[k * stride + i] = v[k];
+  }
 }
 
 }  // namespace samplers

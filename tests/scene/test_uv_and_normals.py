@@ -6,11 +6,13 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
 import torchrt
 from torchrt.geometry.normals import angle_weighted_normals
+from torchrt.io.obj import read_obj
 from torchrt.scene.scene import SceneError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -121,15 +123,13 @@ def test_mesh_files_without_normals_are_smooth_unless_face_normals():
 
 
 def test_an_obj_files_own_normals_are_used():
-    """The bunny's ``vn`` lines are its shading normals (trimesh alone would leave them out)."""
-    import trimesh
-
-    from torchrt.scene.loader import _file_normals
-
+    """The bunny's ``vn`` lines are its shading normals; a file without them gets none."""
     bunny = ROOT / "scenes" / "meshes" / "bunny.obj"
-    mesh = trimesh.load(bunny, force="mesh", process=False)
-    first = next(line for line in bunny.read_text().splitlines() if line.startswith("vn "))
-    normals = _file_normals(bunny, mesh)
-    assert normals is not None and normals.shape == (len(mesh.vertices), 3)
-    torch.testing.assert_close(normals[0], torch.tensor([float(v) for v in first.split()[1:]], dtype=torch.float64))
-    assert _file_normals(WEDGE, trimesh.load(WEDGE, force="mesh", process=False)) is None  # it has none
+    mesh = read_obj(bunny)
+    lines = bunny.read_text().splitlines()
+    first_v = next(line for line in lines if line.startswith("v "))
+    first_vn = next(line for line in lines if line.startswith("vn "))
+    assert mesh.normals is not None and mesh.normals.shape == mesh.vertices.shape
+    row = int(np.argmin(np.abs(mesh.vertices - [float(x) for x in first_v.split()[1:]]).sum(1)))
+    np.testing.assert_allclose(mesh.normals[row], [float(x) for x in first_vn.split()[1:]])
+    assert read_obj(WEDGE).normals is None  # it has none

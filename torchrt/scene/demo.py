@@ -35,7 +35,7 @@ def demo_scene(width: int = 512, height: int = 384, device: str = "cpu") -> Scen
     ground = torch.tensor([[-1.0, 0.0335, -1.0], [1.0, 0.0335, -1.0], [1.0, 0.0335, 1.0], [-1.0, 0.0335, 1.0]])
     floor = parse_material({"type": "diffuse", "reflectance": [0.55, 0.55, 0.5]}, "demo.ground")
     scene.add_mesh(ground, [[0, 2, 1], [0, 3, 2]], name="ground", material=floor)
-    bunny = scene.add_trimesh(BUNNY_PATH, name="bunny")
+    bunny = scene.add_mesh_file(BUNNY_PATH, name="bunny")
     scene.materials[bunny] = parse_material(
         {"type": "roughplastic", "diffuse_reflectance": [0.75, 0.42, 0.25], "alpha": 0.2}, "demo.bunny"
     )
@@ -56,9 +56,9 @@ def demo_scene(width: int = 512, height: int = 384, device: str = "cpu") -> Scen
 
 
 def mesh_scene(path: str | Path, width: int = 512, height: int = 512, device: str = "cpu") -> Scene:
-    """Any mesh file trimesh reads, framed by a camera that looks at its bounding sphere."""
+    """Any mesh file :meth:`Scene.add_mesh_file` reads, framed by a camera that looks at its bounding sphere."""
     scene = Scene(device=device)
-    scene.add_trimesh(path)
+    scene.add_mesh_file(path)
     lo, hi = (b.double().cpu() for b in scene.bounds())
     center, radius = (lo + hi) / 2, float((hi - lo).norm()) / 2
     fov = 40.0

@@ -20,6 +20,7 @@ import torch
 from torchrt.camera.orthographic import OrthographicCamera
 from torchrt.camera.perspective import PerspectiveCamera
 from torchrt.geometry.normals import angle_weighted_normals
+from torchrt.io.meshes import read_mesh
 from torchrt.sampling.samplers import MITSUBA_SAMPLERS
 from torchrt.scene.defaults import DEFAULT_MAX_DEPTH, DEFAULT_SPP
 from torchrt.scene.scene import Scene, SceneError
@@ -310,41 +311,34 @@ FLIP_TEX_COORDS_SUFFIXES = (".obj",)
 def _mesh_file(
     d: dict[str, Any], src: str, path: str, base: Path
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor | None]:
-    """A mesh file's vertices, faces, vertex normals (None: face normals) and vertex uv (None: none in the file)."""
-    import trimesh
+    """A mesh file's vertices, faces, vertex normals (None: face normals) and vertex uv (None: none in the file).
 
+    :func:`torchrt.io.meshes.read_mesh` reads it (OBJ with numpy as Mitsuba 3 does, PLY through trimesh).
+    """
     if "filename" not in d or not isinstance(d["filename"], str):
         raise _fail(src, f"{path}.filename", "a mesh shape needs a filename")
     file = Path(d["filename"])
     file = file if file.is_absolute() else base / file
     if not file.is_file():
         raise _fail(src, f"{path}.filename", f"mesh file not found: {file}")
-    parsed = None
     try:
-        parsed = _parse_obj(file) if file.suffix.lower() == ".obj" else None
-        if parsed is not None and len(parsed.get("geometry", {})) == 1:
-            (geometry,) = parsed["geometry"].values()
-            mesh = trimesh.Trimesh(vertices=geometry["vertices"], faces=geometry["faces"],
-                                   visual=geometry.get("visual"), process=False)  # fmt: skip
-        else:
-            mesh = trimesh.load(file, force="mesh", process=False)
-    except Exception as exc:
-        raise _fail(src, f"{path}.filename", f"trimesh could not read {file} ({exc})") from None
-    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
-        raise _fail(src, f"{path}.filename", f"{file} holds no triangles")
-    v = torch.as_tensor(mesh.vertices.copy(), dtype=torch.float64)
+        arrays = read_mesh(file)
+    except ValueError as exc:  # torchrt.io.obj.ObjError included
+        raise _fail(src, f"{path}.filename", str(exc)) from None
+    v = torch.as_tensor(arrays.vertices, dtype=torch.float64)
     if not bool(torch.isfinite(v).all()):
         raise _fail(src, f"{path}.filename", f"{file} has non-finite vertex coordinates")
-    faces = torch.as_tensor(mesh.faces.copy())
+    faces = torch.as_tensor(arrays.faces, dtype=torch.int64)
     normals = None
     if not d.get("face_normals", False):
         # The file's vertex normals, or (where it has none) smooth ones made as Mitsuba 3 makes them.
-        given = _file_normals(file, mesh, parsed)
-        normals = given if given is not None else angle_weighted_normals(v, faces)
+        given = arrays.normals
+        normals = torch.as_tensor(given, dtype=torch.float64) if given is not None else angle_weighted_normals(v, faces)
+        if not bool(torch.isfinite(normals).all()):
+            raise _fail(src, f"{path}.filename", f"{file} has non-finite vertex normals")
     uv = None
-    given = getattr(mesh.visual, "uv", None)
-    if given is not None and len(given) == len(v):
-        uv = torch.as_tensor(given.copy(), dtype=torch.float64)
+    if arrays.uv is not None and len(arrays.uv) == len(v):
+        uv = torch.as_tensor(arrays.uv, dtype=torch.float64)
         if not bool(torch.isfinite(uv).all()):
             raise _fail(src, f"{path}.filename", f"{file} has non-finite texture coordinates")
         flip = d.get("flip_tex_coords", file.suffix.lower() in FLIP_TEX_COORDS_SUFFIXES)
@@ -353,33 +347,6 @@ def _mesh_file(
         if flip:
             uv = torch.stack([uv[:, 0], 1 - uv[:, 1]], 1)
     return v, faces, normals, uv
-
-
-def _parse_obj(file: Path) -> dict[str, Any]:
-    """The OBJ file as trimesh parses it: per object its vertices, faces, vertex normals and visual."""
-    import trimesh
-
-    with open(file) as fh:
-        return trimesh.exchange.obj.load_obj(fh)
-
-
-def _file_normals(file: Path, mesh: Any, parsed: dict[str, Any] | None = None) -> torch.Tensor | None:
-    """The vertex normals a mesh file holds (None if it holds none), in the order of ``mesh.vertices``.
-
-    trimesh (5.x) keeps a file's normals only in its cache, and loading without processing leaves that cache
-    empty, so an OBJ's ``vn`` come from trimesh's OBJ parser (``parsed``, parsed here if not given; its vertex
-    order is the mesh's).
-    """
-    if "vertex_normals" in mesh._cache:
-        return torch.as_tensor(mesh.vertex_normals.copy(), dtype=torch.float64)
-    if file.suffix.lower() != ".obj":
-        return None
-    parsed = _parse_obj(file) if parsed is None else parsed
-    for geometry in parsed.get("geometry", {}).values():
-        vn = geometry.get("vertex_normals")
-        if vn is not None and len(vn) == len(mesh.vertices) and len(parsed["geometry"]) == 1:
-            return torch.as_tensor(vn, dtype=torch.float64)
-    return None
 
 
 def _material(x: Any, materials: dict[str, MaterialSpec], src: str, path: str, base: Path) -> MaterialSpec:

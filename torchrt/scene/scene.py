@@ -28,6 +28,7 @@ import torch
 
 from torchrt.checks import ShapeError, check_finite, check_shape
 from torchrt.geometry.bvh import DEFAULT_BINS, DEFAULT_LEAF_SIZE, build_bvh
+from torchrt.geometry.normals import angle_weighted_normals
 from torchrt.geometry.records import Hits, Rays
 from torchrt.geometry.spheres import sphere_uv
 from torchrt.geometry.traversal import TraversalData, traverse
@@ -222,6 +223,38 @@ class Scene:
             self._tri_uv, self._tri_has_uv, self._tri_polar_uv, self._sph_to_local,
         )  # fmt: skip
 
+    def add_mesh_file(
+        self, path: str | Path, name: str | None = None, smooth: bool = True, material: Any = None,
+        emitter: Any = None,
+    ) -> int:  # fmt: skip
+        """Add the triangles of a mesh file (:func:`torchrt.io.meshes.read_mesh`: OBJ, PLY, ...); returns its shape id.
+
+        Args:
+            path: the file.
+            name: label; defaults to the file name.
+            smooth: shade with vertex normals: the file's own, or (where it has none) angle-weighted
+                ones, as Mitsuba 3 makes them; False: face normals.
+            material: as in :meth:`add_mesh`.
+            emitter: as in :meth:`add_mesh`.
+
+        Raises:
+            SceneError: the file is missing or unreadable, or holds no triangles.
+        """
+        from torchrt.io.meshes import read_mesh
+
+        path = Path(path)
+        try:
+            arrays = read_mesh(path)
+        except (FileNotFoundError, ValueError) as exc:
+            raise SceneError(str(exc)) from None
+        vertices = torch.as_tensor(arrays.vertices)
+        faces = torch.as_tensor(arrays.faces)
+        normals = None
+        if smooth:
+            normals = torch.as_tensor(arrays.normals) if arrays.normals is not None else None
+            normals = angle_weighted_normals(vertices, faces) if normals is None else normals
+        return self.add_mesh(vertices, faces, normals, name or path.name, material=material, emitter=emitter)
+
     def add_trimesh(self, mesh: Any, name: str | None = None, smooth: bool = True) -> int:
         """Add a ``trimesh.Trimesh`` (or load a mesh file through trimesh); returns its shape id.
 
@@ -328,7 +361,8 @@ class Scene:
         eye = torch.eye(3, **kw)
         self._sph_to_local = (
             torch.stack([s.to_local if s.to_local is not None else eye for _, s in spheres])
-            if any(s.to_local is not None for _, s in spheres) else None
+            if any(s.to_local is not None for _, s in spheres)
+            else None
         )
         self._prim_shape = torch.cat(
             [*tri_shape, torch.tensor([sid for sid, _ in spheres], dtype=torch.int64, device=self.device)]
@@ -416,8 +450,7 @@ class Scene:
                 f"of {bvh.num_nodes} nodes, leaf size {bvh.leaf_size}"
             )
         return (
-            f"tensor traversal, binary SAH tree of {bvh.num_nodes} nodes, depth {bvh.depth}, "
-            f"leaf size {bvh.leaf_size}"
+            f"tensor traversal, binary SAH tree of {bvh.num_nodes} nodes, depth {bvh.depth}, leaf size {bvh.leaf_size}"
         )
 
     # ------------------------------------------------------------------ queries

@@ -7,8 +7,11 @@
    ``path`` integrator, independent sampler), timed on the second render so that its kernel JIT
    is excluded.
 2. Equal-time error: relMSE (epsilon 0.01) against a converged Mitsuba image, after the same
-   wall time, on the Cornell box, the two-sphere-light room and the many-lights scene (1,000
-   lights). torchrt uses Sobol and the light BVH; Mitsuba its best sampler among independent and
+   wall time (two budgets: torchrt's 64 and 256 spp), on the Cornell box, the two-sphere-light
+   room and the many-lights scene (1,000 lights). Mitsuba's spp is searched until its render
+   time is within 15% of torchrt's; the last column scales the error ratio by the two times
+   (relMSE x seconds, the inverse of Monte Carlo efficiency), which removes what is left of the
+   mismatch. torchrt uses Sobol and the light BVH; Mitsuba its best sampler among independent and
    ``multijitter`` (it has no Owen-scrambled Sobol) and its uniform emitter choice. The native
    scenes reach Mitsuba through :func:`to_mitsuba`, which hands it torchrt's own triangles,
    spheres, materials, emitters and camera.
@@ -112,10 +115,13 @@ def rel_mse(img: torch.Tensor, ref: torch.Tensor, eps: float = 0.01) -> float:
 
 @contextmanager
 def stage_time() -> Iterator[dict[str, float]]:
-    """Seconds spent in ``Scene.trace``, ``Scene.occluded`` and the film (``Accumulator.add``) while the block runs."""
+    """Seconds spent in the fused path kernel (``NativePath._trace``), the camera rays (``Shader.__call__`` less
+    the kernel) and the film (``Accumulator.add``) while the block runs."""
     from torchrt.film.accumulator import Accumulator
+    from torchrt.integrators.native_path import NativePath
+    from torchrt.rendering.shading import Shader
 
-    owners = {"trace": torchrt.Scene, "occluded": torchrt.Scene, "add": Accumulator}
+    owners = {"_trace": NativePath, "__call__": Shader, "add": Accumulator}
     spent = dict.fromkeys(owners, 0.0)
     originals = {name: getattr(owner, name) for name, owner in owners.items()}
 
@@ -141,7 +147,8 @@ def stage_time() -> Iterator[dict[str, float]]:
 def throughput(mi: Any, quick: bool) -> list[str]:
     res = 128 if quick else 256
     rows = [
-        "| max depth | torchrt Msamples/s | Mitsuba Msamples/s | ratio | torchrt time in trace / occluded / film |",
+        "| max depth | torchrt Msamples/s | Mitsuba Msamples/s | ratio | torchrt time in path kernel / rest of the "
+        "shader / film / other |",
         "|---:|---:|---:|---:|---:|",
     ]
     scene = torchrt.load_scene(ROOT / "scenes" / "cornell_box.xml", res=res)
@@ -158,10 +165,32 @@ def throughput(mi: Any, quick: bool) -> list[str]:
         mi_spp = 4 * spp
         _, t_mi = _mi_render(mi, mscene, mi_spp, seed=1)
         a, b = res * res * spp / t_tr / 1e6, res * res * mi_spp / t_mi / 1e6
-        share = " / ".join(f"{spent[k] / t_prof:.0%}" for k in ("trace", "occluded", "add"))
+        parts = [spent["_trace"], spent["__call__"] - spent["_trace"], spent["add"]]
+        parts.append(t_prof - sum(parts))
+        share = " / ".join(f"{x / t_prof:.0%}" for x in parts)
         rows.append(f"| {depth} | {a:.3f} | {b:.2f} | {a / b:.1%} | {share} |")
         print(rows[-1], flush=True)
     return rows
+
+
+def mitsuba_at_budget(mi: Any, ms: Any, budget: float, seed: int = 7) -> tuple[torch.Tensor, int, float]:
+    """Mitsuba's image of ``ms`` at the spp whose render takes about ``budget`` seconds: ``(image, spp, seconds)``.
+
+    Mitsuba's time is not linear in spp (a fixed part per render, tracing its render loop, which a scene of
+    1,000 emitter instances makes long; and a per-sample part that grows with the wavefront), so the spp is
+    found by a few secant steps on measured renders (the kernel compiled before the first), until the time
+    is within 15% of the budget.
+    """
+    _mi_render(mi, ms, 16)
+    _, t16 = _mi_render(mi, ms, 16, seed=5)
+    spp = max(1, int(16 * budget / max(t16, 1e-9)))
+    for _ in range(5):
+        spp = min(spp, 1 << 14)
+        img, t = _mi_render(mi, ms, spp, seed=seed)
+        if abs(t / budget - 1) < 0.15 or spp == 1 << 14:
+            break
+        spp = max(1, int(spp * budget / max(t, 1e-9)))
+    return img, spp, t
 
 
 def equal_time(mi: Any, quick: bool) -> list[str]:
@@ -171,8 +200,8 @@ def equal_time(mi: Any, quick: bool) -> list[str]:
         "two_sphere_lights": lambda: load_builtin("two_sphere_lights", resolution=res),
         "many_lights (1,000)": lambda: load_builtin("many_lights", count=1000, resolution=res),
     }
-    rows = ["| scene | time s | torchrt spp | torchrt relMSE | Mitsuba sampler, spp | Mitsuba relMSE | "
-            "Mitsuba / torchrt error |", "|---|---:|---:|---:|---|---:|---:|"]  # fmt: skip
+    rows = ["| scene | time s | torchrt spp | torchrt relMSE | Mitsuba sampler, spp (time s) | Mitsuba relMSE | "
+            "Mitsuba / torchrt error | the same, per unit time |", "|---|---:|---:|---:|---|---:|---:|---:|"]  # fmt: skip
     depth = 5
     for name, make in cases.items():
         scene = make()
@@ -182,28 +211,21 @@ def equal_time(mi: Any, quick: bool) -> list[str]:
         ref, _ = _mi_render(mi, ref_scene, ref_spp, seed=99)
         opts = {"max_depth": depth, "sampler": "sobol", "light_sampler": "bvh"}
         _tr_render(scene, 2, **opts)
-        tr_spp = 16 if quick else 64
-        img, t = _tr_render(scene, tr_spp, seed=3, **opts)
-        best = None
-        for sampler in ("independent", "multijitter"):
-            ms = mi.load_dict(to_mitsuba(mi, scene, 16, depth, sampler))
-            _, t1 = _mi_render(mi, ms, 16)
-            _, t1 = _mi_render(mi, ms, 16, seed=5)
-            spp = max(1, int(16 * t / max(t1, 1e-9)))
-            for _ in range(3):  # Mitsuba's time is not linear in spp (JIT, passes): converge on the budget
-                spp = min(spp, 1 << 16)
-                m_img, tm = _mi_render(mi, ms, spp, seed=7)
-                if abs(tm / t - 1) < 0.15 or spp == 1 << 16:
-                    break
-                spp = max(1, int(spp * t / max(tm, 1e-9)))
-            err = rel_mse(m_img, ref)
-            if best is None or err < best[2]:
-                best = (sampler, spp, err, tm)
-        assert best is not None
-        e_tr = rel_mse(img, ref)
-        rows.append(f"| {name} | {t:.2f} | {tr_spp} | {e_tr:.5f} | {best[0]}, {best[1]} ({best[3]:.2f} s) | "
-                    f"{best[2]:.5f} | {best[2] / e_tr:.2f} |")  # fmt: skip
-        print(rows[-1], flush=True)
+        mitsuba = {sampler: mi.load_dict(to_mitsuba(mi, scene, 16, depth, sampler))
+                   for sampler in ("independent", "multijitter")}  # fmt: skip
+        for tr_spp in (16,) if quick else (64, 256):
+            img, t = _tr_render(scene, tr_spp, seed=3, **opts)
+            best = None
+            for sampler, ms in mitsuba.items():
+                m_img, spp, tm = mitsuba_at_budget(mi, ms, t)
+                err = rel_mse(m_img, ref)
+                if best is None or err < best[2]:
+                    best = (sampler, spp, err, tm)
+            assert best is not None
+            e_tr = rel_mse(img, ref)
+            rows.append(f"| {name} | {t:.2f} | {tr_spp} | {e_tr:.5f} | {best[0]}, {best[1]} ({best[3]:.2f}) | "
+                        f"{best[2]:.5f} | {best[2] / e_tr:.2f} | {best[2] * best[3] / (e_tr * t):.2f} |")  # fmt: skip
+            print(rows[-1], flush=True)
     return rows
 
 

@@ -18,7 +18,7 @@ import torch
 from torchrt.camera.orthographic import OrthographicCamera
 from torchrt.camera.perspective import PerspectiveCamera
 from torchrt.native import call, function
-from torchrt.sampling.native import pack
+from torchrt.sampling.native import sampler_record, sampler_tensor
 from torchrt.sampling.samplers import Sampler
 
 __all__ = ["TrtCamera", "camera_rays", "pack_camera"]
@@ -36,8 +36,13 @@ class TrtCamera(ctypes.Structure):
     ]  # fmt: skip
 
 
-def pack_camera(camera: Any) -> TrtCamera | None:
-    """The native record of a perspective or orthographic camera (None for any other camera)."""
+def pack_camera(camera: Any) -> torch.Tensor | None:
+    """The native record of a perspective or orthographic camera as a (21,) float64 tensor (None for another camera).
+
+    The order is ``TrtCamera``'s: kind, width, raster scale (2), raster offset (2), world (12), lens
+    radius, focus distance, near clip; the op ``torchrt::camera_rays`` takes it as a tensor so that
+    it stays a pure function of its inputs.
+    """
     if isinstance(camera, PerspectiveCamera):
         kind, lens, focus, near = 0, camera.lens_radius, camera.focus_distance, 0.0
     elif isinstance(camera, OrthographicCamera):
@@ -46,16 +51,23 @@ def pack_camera(camera: Any) -> TrtCamera | None:
         return None
     cfr = camera.camera_from_raster()
     world = camera.world_from_camera.to(torch.float64)[:3, :4].reshape(-1).tolist()
-    return TrtCamera(
-        kind, camera.width, _D2(float(cfr[0, 0]), float(cfr[1, 1])), _D2(float(cfr[0, 3]), float(cfr[1, 3])),
-        (ctypes.c_double * 12)(*world), float(lens), float(focus), float(near),
-    )  # fmt: skip
+    values = [kind, camera.width, float(cfr[0, 0]), float(cfr[1, 1]), float(cfr[0, 3]), float(cfr[1, 3]), *world,
+              float(lens), float(focus), float(near)]  # fmt: skip
+    return torch.tensor(values, dtype=torch.float64)
+
+
+def _record(camera: torch.Tensor) -> TrtCamera:
+    v = camera.tolist()
+    return TrtCamera(int(v[0]), int(v[1]), _D2(v[2], v[3]), _D2(v[4], v[5]), (ctypes.c_double * 12)(*v[6:18]),
+                     v[18], v[19], v[20])  # fmt: skip
 
 
 def camera_rays(
     camera: Any, sampler: Sampler, pixel: torch.Tensor, index: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor] | None:
     """``camera.generate_rays(pixel, sampler.get_2d(pixel, index, 0), sampler.get_2d(pixel, index, 2))`` natively.
+
+    Runs ``torch.ops.torchrt.camera_rays`` (fake kernel included, so it traces under ``torch.compile``).
 
     Returns:
         ``(origin, direction)`` (N,3) float32, or None where the camera has no native record or the
@@ -72,12 +84,35 @@ def camera_rays(
     if pixel.shape != (n,) or index.shape != (n,):
         shapes = f"{tuple(pixel.shape)} and {tuple(index.shape)}"
         raise ValueError(f"camera rays: pixel and index must be (N,), got {shapes}")
-    pix, idx = pixel.to(torch.int64).contiguous(), index.to(torch.int64).contiguous()
+    return torch.ops.torchrt.camera_rays(rec, sampler_tensor(sampler), pixel.to(torch.int64), index.to(torch.int64))
+
+
+def _camera_rays_cpu(
+    camera: torch.Tensor, sampler: torch.Tensor, pixel: torch.Tensor, index: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    if camera.shape != (21,) or camera.dtype != torch.float64:
+        got = f"{tuple(camera.shape)} {camera.dtype}"
+        raise ValueError(f"camera_rays: camera must be the (21,) float64 record of pack_camera, got {got}")
+    n = pixel.shape[0]
+    if pixel.shape != (n,) or index.shape != (n,) or pixel.dtype != torch.int64 or index.dtype != torch.int64:
+        raise ValueError("camera_rays: pixel and index must be (N,) int64")
+    pix, idx = pixel.contiguous(), index.contiguous()
     origin, direction = torch.empty(n, 3), torch.empty(n, 3)
     fn = function("trt_camera_rays", [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int64, ctypes.c_void_p,
                                       ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int])  # fmt: skip
     if n:
-        srec = pack(sampler)
-        call(fn, ctypes.byref(rec), ctypes.byref(srec), n, pix.data_ptr(), idx.data_ptr(), origin.data_ptr(),
+        crec, srec = _record(camera), sampler_record(sampler)
+        call(fn, ctypes.byref(crec), ctypes.byref(srec), n, pix.data_ptr(), idx.data_ptr(), origin.data_ptr(),
              direction.data_ptr(), torch.get_num_threads())  # fmt: skip
     return origin, direction
+
+
+_LIBRARY = torch.library.Library("torchrt", "FRAGMENT")
+_LIBRARY.define("camera_rays(Tensor camera, Tensor sampler, Tensor pixel, Tensor index) -> (Tensor, Tensor)")
+_LIBRARY.impl("camera_rays", _camera_rays_cpu, "CPU")
+
+
+@torch.library.register_fake("torchrt::camera_rays")
+def _camera_rays_fake(camera, sampler, pixel, index):
+    n = pixel.shape[0]
+    return pixel.new_empty((n, 3), dtype=torch.float32), pixel.new_empty((n, 3), dtype=torch.float32)

@@ -18,7 +18,9 @@ Both need a float32 CPU scene on the native accelerator; :func:`native_unavailab
 from __future__ import annotations
 
 import ctypes
+import itertools
 import os
+import weakref
 from typing import Any
 
 import torch
@@ -152,6 +154,8 @@ class NativePath:
         self.materials = NativeMaterials(materials)
         self.chunk = int(chunk)
         self._scene = scene  # keeps the accelerator's arrays alive
+        self.handle = next(_HANDLES)
+        _SCENES[self.handle] = self
 
     def shade(
         self, origin: torch.Tensor, direction: torch.Tensor, forward: torch.Tensor, pixel: torch.Tensor,
@@ -159,41 +163,81 @@ class NativePath:
     ) -> dict[str, torch.Tensor]:  # fmt: skip
         """:func:`~torchrt.integrators.path.shade_path`'s channels for camera rays, from one native call.
 
+        The call is the op ``torch.ops.torchrt.path_trace`` (a fake kernel gives its output shapes,
+        so it traces under ``torch.compile``); this object is its ``scene`` argument, by handle.
+
         Raises:
             ValueError: rays that are not (N,3) float32 CPU tensors, or pixel/index of another length.
         """
+        table = self.materials.table
+        opts = torch.tensor([
+            options.max_depth, options.rr_depth, _STRATEGIES.index(options.strategy), int(options.hide_emitters),
+            int(options.hide_specular_emitters), int(options.regularize > 0 and table.num_regularized > 0),
+            int(table.has_textures), self.chunk, *forward.to(torch.float32).tolist(), CAMERA_DIMENSIONS,
+            BOUNCE_DIMENSIONS,
+        ], dtype=torch.float64)  # fmt: skip
+        outs = torch.ops.torchrt.path_trace(self.handle, native_samplers.sampler_tensor(sampler), opts, origin,
+                                            direction, pixel.to(torch.int64), index.to(torch.int64))  # fmt: skip
+        channels = dict(zip(PATH_OUTPUTS, outs, strict=True))
+        if not options.track_indirect:
+            del channels["indirect"]
+        return channels
+
+    def _trace(self, sampler: torch.Tensor, options: torch.Tensor, origin: torch.Tensor, direction: torch.Tensor,
+               pixel: torch.Tensor, index: torch.Tensor) -> list[torch.Tensor]:  # fmt: skip
+        """The op's CPU kernel: every channel of :data:`PATH_OUTPUTS`, (N, width) float32."""
         n = origin.shape[0]
         for name, t in (("origin", origin), ("direction", direction)):
             if t.shape != (n, 3) or t.dtype != torch.float32 or t.device.type != "cpu":
                 raise ValueError(f"native path: {name} must be (N,3) float32 on the CPU, got {tuple(t.shape)} "
                                  f"{t.dtype} on {t.device}")  # fmt: skip
-        if pixel.shape != (n,) or index.shape != (n,):
-            raise ValueError(f"native path: pixel and index must be ({n},), got {tuple(pixel.shape)} and "
+        if pixel.shape != (n,) or index.shape != (n,) or pixel.dtype != torch.int64 or index.dtype != torch.int64:
+            raise ValueError(f"native path: pixel and index must be (N,) int64, got {tuple(pixel.shape)} and "
                              f"{tuple(index.shape)}")  # fmt: skip
-        o, d = origin.contiguous(), direction.contiguous()
-        pix, idx = pixel.to(torch.int64).contiguous(), index.to(torch.int64).contiguous()
-        out = {name: torch.empty(n, width) for name, width in (("color", 3), ("albedo", 3), ("normal", 3),
-                                                                ("depth", 1), ("position", 3), ("mesh_id", 1),
-                                                                ("emission", 3))}  # fmt: skip
-        if options.track_indirect:
-            out["indirect"] = torch.empty(n, 3)
-        outputs = TrtPathOutputs(*(out[k].data_ptr() if k in out else None for k in
-                                   ("color", "indirect", "albedo", "normal", "depth", "position", "mesh_id",
-                                    "emission")))  # fmt: skip
-        table = self.materials.table
-        opts = TrtPathOptions(
-            options.max_depth, options.rr_depth, _STRATEGIES.index(options.strategy), int(options.hide_emitters),
-            int(options.hide_specular_emitters), int(options.regularize > 0 and table.num_regularized > 0),
-            int(table.has_textures), self.chunk,
-            (ctypes.c_float * 3)(*forward.to(torch.float32).tolist()), CAMERA_DIMENSIONS, BOUNCE_DIMENSIONS,
-        )  # fmt: skip
-        rec = native_samplers.pack(sampler)
+        o, d, pix, idx = origin.contiguous(), direction.contiguous(), pixel.contiguous(), index.contiguous()
+        out = [torch.empty(n, width) for width in PATH_OUTPUTS.values()]
+        outputs = TrtPathOutputs(*(t.data_ptr() for t in out))
+        v = options.tolist()
+        if len(v) != 13:
+            raise ValueError(f"native path: options must hold 13 numbers, got {len(v)}")
+        opts = TrtPathOptions(*(int(x) for x in v[:8]), (ctypes.c_float * 3)(*v[8:11]), int(v[11]), int(v[12]))
+        rec = native_samplers.sampler_record(sampler)
         fn = function("trt_path_trace", [_P] * 10 + [ctypes.c_int64, _P, ctypes.c_int])
         if n:
             call(fn, ctypes.byref(self.accel), ctypes.byref(self.geometry), ctypes.byref(self.materials.record),
                  ctypes.byref(self.lights.record), ctypes.byref(rec), ctypes.byref(opts), o.data_ptr(), d.data_ptr(),
                  pix.data_ptr(), idx.data_ptr(), n, ctypes.byref(outputs), torch.get_num_threads())  # fmt: skip
         return out
+
+
+#: The fused kernel's outputs, in the op's order, with their widths.
+PATH_OUTPUTS = {"color": 3, "indirect": 3, "albedo": 3, "normal": 3, "depth": 1, "position": 3, "mesh_id": 1,
+                "emission": 3}  # fmt: skip
+#: Live :class:`NativePath` objects by handle (the ``scene`` argument of ``torchrt::path_trace``).
+_SCENES: weakref.WeakValueDictionary[int, NativePath] = weakref.WeakValueDictionary()
+_HANDLES = itertools.count(1)
+
+
+def _path_trace_cpu(
+    scene: int, sampler: torch.Tensor, options: torch.Tensor, origin: torch.Tensor, direction: torch.Tensor,
+    pixel: torch.Tensor, index: torch.Tensor,
+) -> list[torch.Tensor]:  # fmt: skip
+    native = _SCENES.get(scene)
+    if native is None:
+        raise ValueError(f"torchrt::path_trace: no live native scene has handle {scene}")
+    return native._trace(sampler, options, origin, direction, pixel, index)
+
+
+_LIBRARY = torch.library.Library("torchrt", "FRAGMENT")
+_LIBRARY.define("path_trace(int scene, Tensor sampler, Tensor options, Tensor origin, Tensor direction, "
+                "Tensor pixel, Tensor index) -> Tensor[]")  # fmt: skip
+_LIBRARY.impl("path_trace", _path_trace_cpu, "CPU")
+
+
+@torch.library.register_fake("torchrt::path_trace")
+def _path_trace_fake(scene, sampler, options, origin, direction, pixel, index):
+    n = origin.shape[0]
+    return [origin.new_empty((n, width)) for width in PATH_OUTPUTS.values()]
 
 
 class _StagedLights:

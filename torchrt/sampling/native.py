@@ -17,7 +17,7 @@ import torch
 from torchrt.native import call, function
 from torchrt.sampling.samplers import SAMPLER_TYPES, Sampler
 
-__all__ = ["TrtSampler", "get_pairs", "pack"]
+__all__ = ["TrtSampler", "get_pairs", "pack", "sampler_record", "sampler_tensor"]
 
 _MASK = 0xFFFFFFFF
 
@@ -44,6 +44,24 @@ def pack(sampler: Sampler) -> TrtSampler:
         SAMPLER_TYPES.index(sampler.name), sampler.seed & _MASK, seed64, sampler.spp, sampler.width, sampler.height,
         nx, sampler.spp // nx, log2_spp, log2_res + (log2_spp + 1) // 2,
     )  # fmt: skip
+
+
+def sampler_tensor(sampler: Sampler) -> torch.Tensor:
+    """:func:`pack`'s record as a (10,) int64 tensor, the form the ``torchrt::`` ops take it in."""
+    rec = pack(sampler)
+    return torch.tensor([getattr(rec, name) for name, _ in TrtSampler._fields_], dtype=torch.int64)
+
+
+def sampler_record(values: torch.Tensor) -> TrtSampler:
+    """The record of a :func:`sampler_tensor` tensor.
+
+    Raises:
+        ValueError: not a (10,) int64 tensor.
+    """
+    if values.shape != (len(TrtSampler._fields_),) or values.dtype != torch.int64:
+        raise ValueError(f"a sampler record is a ({len(TrtSampler._fields_)},) int64 tensor, got {tuple(values.shape)} "
+                         f"{values.dtype}")  # fmt: skip
+    return TrtSampler(*values.tolist())
 
 
 def get_pairs(sampler: Sampler, pixel: torch.Tensor, index: torch.Tensor | int, dim: int, count: int) -> torch.Tensor:

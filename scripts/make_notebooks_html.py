@@ -1,7 +1,9 @@
 """Execute every notebook in quick mode and write an HTML copy with its outputs to docs/notebooks/.
 
 `make notebooks-html` runs this. Readers who have not installed anything see the figures there.
-The notebooks run with TORCHRT_QUICK=1 and TORCHRT_COMPILE=0 in a scratch folder under out/
+The notebooks run with TORCHRT_QUICK=1 (quick mode's sample counts), TORCHRT_FIGURE_MIN_RES=160x120
+(every image scaled up to at least 160x120, aspect kept: `torchrt.study.notebook_mode`) and
+TORCHRT_COMPILE=0 in a scratch folder under out/
 (its reference cache is kept between runs, so a rebuild only re-renders the 1-spp images), and
 the cache path the notebooks print is relative, so the pages name no local folder. Needs
 nbconvert (the `docs` extra).
@@ -24,6 +26,7 @@ from pygments.formatters import HtmlFormatter
 ROOT = Path(__file__).resolve().parents[1]
 WORK = ROOT / "out" / "notebooks-html"  # the kernels' working folder; the cache lives inside it
 OUT = ROOT / "docs" / "notebooks"
+FIGURE_MIN_RES = "160x120"
 
 # nbconvert's own page styles weigh about 270 KB; these few rules are enough for a readable page.
 CSS = """
@@ -42,6 +45,14 @@ a.anchor-link { display: none; }
 """
 
 
+def machine() -> str:
+    """The CPU model and core count, for the build-time note."""
+    info = Path("/proc/cpuinfo")
+    lines = info.read_text().splitlines() if info.is_file() else []
+    model = next((line.split(":", 1)[1].strip() for line in lines if line.startswith("model name")), "unknown CPU")
+    return f"{model}, {os.cpu_count()} cores"
+
+
 def page(title: str, body: str) -> str:
     """A standalone HTML page around nbconvert's ``basic`` cell markup, with small inline styles."""
     style = CSS + HtmlFormatter().get_style_defs(".highlight")
@@ -51,10 +62,12 @@ def page(title: str, body: str) -> str:
 
 def export(path: Path, out_dir: Path = OUT, work: Path = WORK, timeout: int = 900) -> Path:
     """Execute ``path`` in quick mode and write ``out_dir/<stem>.html``; return the HTML path."""
-    env = {"TORCHRT_QUICK": "1", "TORCHRT_COMPILE": "0", "TORCHRT_CACHE": "cache",
+    env = {"TORCHRT_QUICK": "1", "TORCHRT_FIGURE_MIN_RES": FIGURE_MIN_RES, "TORCHRT_COMPILE": "0",
+           "TORCHRT_CACHE": "cache",
            "MPLBACKEND": "module://matplotlib_inline.backend_inline"}  # inline figures whatever the shell says
     saved = {k: os.environ.get(k) for k in env}
     os.environ.update(env)  # the kernel inherits this process's environment
+    t0 = time.perf_counter()
     try:
         work.mkdir(parents=True, exist_ok=True)
         nb = nbformat.read(path, as_version=4)
@@ -69,7 +82,10 @@ def export(path: Path, out_dir: Path = OUT, work: Path = WORK, timeout: int = 90
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
     if errors:
         raise RuntimeError(f"{path.name}: a cell failed: {errors[0].get('ename')}: {errors[0].get('evalue')}")
+    seconds = time.perf_counter() - t0
     body, _ = HTMLExporter(template_name="basic").from_notebook_node(nb)
+    body = (f"<p><em>Executed by scripts/make_notebooks_html.py in {seconds:.0f} s on {machine()} (quick mode, "
+            f"images at least {FIGURE_MIN_RES}).</em></p>\n" + body)
     # The first cell links the executed copy as seen from notebooks/; on the page itself it is beside it.
     body = body.replace('href="../docs/notebooks/', 'href="')
     title = next((c.source.splitlines()[0].lstrip("# ") for c in nb.cells if c.cell_type == "markdown"), path.stem)

@@ -17,7 +17,7 @@ from nbclient import NotebookClient
 ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 HTML_DIR = ROOT / "docs" / "notebooks"
-HTML_LIMIT = 700 * 1024  # bytes; quick mode at 72 dpi keeps every page well under this
+HTML_LIMIT = 1536 * 1024  # bytes; images of at least 160x120 at 72 dpi (the largest page, 03, is about 1.3 MB)
 
 
 def test_notebooks_exist():

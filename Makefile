@@ -24,19 +24,29 @@ render: $(STAMP)
 	$(BIN)/torchrt render demo -o out/demo.exr --png out/demo.png
 
 # The second run: the golden renders and the native-kernel tests again on torch's AVX2 kernels (on an
-# AVX-512 machine the first run takes the AVX-512 ones), so both code paths stay tested; about 25 s on 2 idle cores.
+# AVX-512 machine the first run takes the AVX-512 ones), so both code paths stay tested.
 # Left out on a CPU without AVX2, where torch would be made to run instructions it lacks.
-AVX2_TESTS := tests/test_golden.py tests/geometry/test_native.py tests/lights/test_light_bvh_native.py \
-	tests/denoise/test_native_kernels.py
+# The third run: the native-kernel tests on libraries built for the x86-64-v2 baseline (no AVX, no FMA)
+# into a scratch cache, so the portable build a CPU without -march=native's extensions gets is tested too.
+NATIVE_TESTS := tests/test_golden.py tests/geometry/test_native.py tests/lights/test_light_bvh_native.py \
+	tests/denoise/test_native_kernels.py tests/integrators/test_native_path.py tests/materials/test_native_bsdfs.py \
+	tests/lights/test_native_lights.py tests/sampling/test_native_samplers.py tests/camera/test_native_camera.py \
+	tests/native
 HAS_AVX2 := import sys, torch; sys.exit(torch.backends.cpu.get_cpu_capability() not in ("AVX2", "AVX512"))
+IS_X86 := import platform, sys; sys.exit(platform.machine() not in ("x86_64", "AMD64"))
 
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
 	@if $(BIN)/python -c '$(HAS_AVX2)'; then \
-		echo "ATEN_CPU_CAPABILITY=avx2 $(BIN)/python -m pytest -q $(AVX2_TESTS)"; \
-		ATEN_CPU_CAPABILITY=avx2 $(BIN)/python -m pytest -q $(AVX2_TESTS); \
+		echo "ATEN_CPU_CAPABILITY=avx2 $(BIN)/python -m pytest -q $(NATIVE_TESTS)"; \
+		ATEN_CPU_CAPABILITY=avx2 $(BIN)/python -m pytest -q $(NATIVE_TESTS); \
 	else echo "no AVX2 on this CPU: the AVX2 run of the golden and native-kernel tests is left out"; fi
+	@if $(BIN)/python -c '$(IS_X86)'; then \
+		cache=$$(mktemp -d); trap 'rm -rf "$$cache"' EXIT; \
+		echo "TORCHRT_NATIVE_ARCH=x86-64-v2 $(BIN)/python -m pytest -q $(NATIVE_TESTS)"; \
+		TORCHRT_NATIVE_ARCH=x86-64-v2 TORCHRT_NATIVE_CACHE=$$cache $(BIN)/python -m pytest -q $(NATIVE_TESTS); \
+	else echo "not x86-64: the baseline-ISA run of the native-kernel tests is left out"; fi
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow

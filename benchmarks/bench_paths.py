@@ -200,31 +200,41 @@ def equal_time(mi: Any, quick: bool) -> list[str]:
         "two_sphere_lights": lambda: load_builtin("two_sphere_lights", resolution=res),
         "many_lights (1,000)": lambda: load_builtin("many_lights", count=1000, resolution=res),
     }
-    rows = ["| scene | time s | torchrt spp | torchrt relMSE | Mitsuba sampler, spp (time s) | Mitsuba relMSE | "
-            "Mitsuba / torchrt error | the same, per unit time |", "|---|---:|---:|---:|---|---:|---:|---:|"]  # fmt: skip
+    seeds = (3, 4, 5)
+    rows = [f"Each relMSE is the mean over {len(seeds)} seeds; the reference is the mean of two Mitsuba renders "
+            "of independent seeds, and the floor is what its own noise adds to every relMSE "
+            "(relMSE(ref_a, ref_b) / 4).", "",
+            "| scene | time s | torchrt spp | torchrt relMSE | Mitsuba sampler, spp (time s) | Mitsuba relMSE | "
+            "Mitsuba / torchrt error | the same, per unit time | reference floor |",
+            "|---|---:|---:|---:|---|---:|---:|---:|---:|"]  # fmt: skip
     depth = 5
     for name, make in cases.items():
         scene = make()
-        mdict = to_mitsuba(mi, scene, 16, depth)
-        ref_scene = mi.load_dict(mdict)
+        ref_scene = mi.load_dict(to_mitsuba(mi, scene, 16, depth))
         ref_spp = 1024 if quick else 8192
-        ref, _ = _mi_render(mi, ref_scene, ref_spp, seed=99)
+        ref_a, _ = _mi_render(mi, ref_scene, ref_spp, seed=99)
+        ref_b, _ = _mi_render(mi, ref_scene, ref_spp, seed=98)
+        ref, floor = (ref_a + ref_b) / 2, rel_mse(ref_a, ref_b) / 4
         opts = {"max_depth": depth, "sampler": "sobol", "light_sampler": "bvh"}
         _tr_render(scene, 2, **opts)
         mitsuba = {sampler: mi.load_dict(to_mitsuba(mi, scene, 16, depth, sampler))
                    for sampler in ("independent", "multijitter")}  # fmt: skip
         for tr_spp in (16,) if quick else (64, 256):
-            img, t = _tr_render(scene, tr_spp, seed=3, **opts)
+            runs = [_tr_render(scene, tr_spp, seed=seed, **opts) for seed in seeds]
+            t = sum(r[1] for r in runs) / len(runs)
+            e_tr = sum(rel_mse(r[0], ref) for r in runs) / len(runs)
             best = None
             for sampler, ms in mitsuba.items():
-                m_img, spp, tm = mitsuba_at_budget(mi, ms, t)
-                err = rel_mse(m_img, ref)
+                _, spp, _ = mitsuba_at_budget(mi, ms, t)
+                m_runs = [_mi_render(mi, ms, spp, seed=10 + seed) for seed in seeds]
+                err = sum(rel_mse(r[0], ref) for r in m_runs) / len(m_runs)
+                tm = sum(r[1] for r in m_runs) / len(m_runs)
                 if best is None or err < best[2]:
                     best = (sampler, spp, err, tm)
             assert best is not None
-            e_tr = rel_mse(img, ref)
             rows.append(f"| {name} | {t:.2f} | {tr_spp} | {e_tr:.5f} | {best[0]}, {best[1]} ({best[3]:.2f}) | "
-                        f"{best[2]:.5f} | {best[2] / e_tr:.2f} | {best[2] * best[3] / (e_tr * t):.2f} |")  # fmt: skip
+                        f"{best[2]:.5f} | {best[2] / e_tr:.2f} | {best[2] * best[3] / (e_tr * t):.2f} | "
+                        f"{floor:.5f} |")  # fmt: skip
             print(rows[-1], flush=True)
     return rows
 

@@ -80,3 +80,15 @@ def test_first_load_from_two_threads_builds_once_and_both_get_it(tmp_path):
     env = {**os.environ, "TORCHRT_NATIVE_CACHE": str(tmp_path)}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True).stdout
     assert out.split() == ["[True,", "True]", "1"]
+
+
+def test_the_loaded_library_is_built_for_the_asked_instruction_set():
+    """Under TORCHRT_NATIVE_ARCH (the baseline run of `make test`) the tests really exercise that build."""
+    arch = os.environ.get("TORCHRT_NATIVE_ARCH", "native").strip()
+    path = native.library_path()
+    assert path is not None
+    info = json.loads(build.build_info(path).read_text())
+    if arch != "native":
+        assert info["arch"] in ([f"-march={arch}"], []), info
+    else:
+        assert info["arch"] in (list(a) for a in build.arch_variants(native.spec())), info

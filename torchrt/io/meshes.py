@@ -1,4 +1,4 @@
-"""Mesh files: what a reader returns (triangles, optional vertex normals and uv) and the reader for a file.
+"""Mesh files: the reader for a file, by its suffix (its result: :class:`~torchrt.io.mesh_arrays.MeshArrays`).
 
 OBJ files are read by :func:`torchrt.io.obj.read_obj` (numpy, as Mitsuba 3 reads them); other
 formats (PLY, STL, OFF, GLB/GLTF) by trimesh, unprocessed.
@@ -7,28 +7,13 @@ formats (PLY, STL, OFF, GLB/GLTF) by trimesh, unprocessed.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 
+from torchrt.io.mesh_arrays import MeshArrays
+from torchrt.io.obj import read_obj
+
 __all__ = ["MeshArrays", "read_mesh"]
-
-
-class MeshArrays(NamedTuple):
-    """A triangle mesh as arrays.
-
-    Attributes:
-        vertices: (V,3) float64 positions.
-        faces: (F,3) int64 vertex indices of each triangle.
-        normals: (V,3) float64 vertex normals as the file gives them (not normalized), or None where the
-            file gives none for some corner (the caller then makes smooth ones, as Mitsuba 3 does).
-        uv: (V,2) float64 texture coordinates as stored (no flip), or None where the file has none.
-    """
-
-    vertices: np.ndarray
-    faces: np.ndarray
-    normals: np.ndarray | None
-    uv: np.ndarray | None
 
 
 def read_mesh(path: str | Path) -> MeshArrays:
@@ -43,8 +28,6 @@ def read_mesh(path: str | Path) -> MeshArrays:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: mesh file not found")
     if path.suffix.lower() == ".obj":
-        from torchrt.io.obj import read_obj
-
         return read_obj(path)
     import trimesh
 

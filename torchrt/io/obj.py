@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from torchrt.io.meshes import MeshArrays
+from torchrt.io.mesh_arrays import MeshArrays
 
 __all__ = ["ObjError", "read_obj"]
 

@@ -578,7 +578,8 @@ class Scene:
         """
         data = self._ready()
         # Row-major rays in both paths: torch's reductions (the sphere uv's norm) round by memory layout.
-        origins, directions = origins.contiguous(), directions.contiguous()
+        if isinstance(origins, torch.Tensor) and isinstance(directions, torch.Tensor):  # else the checks say why
+            origins, directions = origins.contiguous(), directions.contiguous()
         if self._native is not None:
             o, d = origins, directions
             t, prim, uv = self._native.closest(o, d, *self._native_interval(o, d, t_min, t_max))

@@ -142,3 +142,42 @@ def test_point_light_and_degenerate_triangle():
     z = torch.zeros(1, 3, dtype=F64)
     t = triangle_area_sample(P, z, z, z, torch.tensor([[0.5, 0.5]], dtype=F64))
     assert not bool(t.valid[0]) and float(t.pdf[0]) == 0.0 and not torch.isnan(t.pdf).any()
+
+
+def test_a_ray_that_hits_the_sphere_gets_the_cone_pdf_even_at_the_silhouette():
+    """The MIS weight of a BSDF-sampled hit needs the light's pdf of that direction; at the silhouette the
+    cone test of :func:`sphere_cone_pdf` fails by rounding for rays that do hit (a zero pdf gave such hits
+    the full MIS weight: fireflies, found in L18). :func:`sphere_cone_pdf_of_hit` skips the test."""
+    from torchrt.geometry.spheres import intersect_spheres
+    from torchrt.lights.sampling import sphere_cone_pdf_of_hit
+
+    g = torch.Generator().manual_seed(3)
+    n = 50000
+    p = torch.randn(n, 3, generator=g)
+    c = p + torch.nn.functional.normalize(torch.randn(n, 3, generator=g), dim=1) * 3.0
+    r = torch.rand(n, generator=g) * 0.3 + 0.02
+    axis = torch.nn.functional.normalize(c - p, dim=1)
+    # directions within 1e-7 of the cone's rim, in cos: about half of them hit the sphere
+    cos_max = torch.sqrt(1 - r**2 / ((c - p) ** 2).sum(1))
+    s, t = orthonormal_basis(axis)
+    phi = torch.rand(n, generator=g) * 2 * math.pi
+    cos_t = (cos_max + (torch.rand(n, generator=g) - 0.5) * 1e-7).clamp(max=1.0)
+    sin_t = torch.sqrt(1 - cos_t**2)
+    wi = torch.nn.functional.normalize(
+        (s * torch.cos(phi)[:, None] + t * torch.sin(phi)[:, None]) * sin_t[:, None] + axis * cos_t[:, None], dim=1
+    )
+    hit, dist = intersect_spheres(p, wi, c, r, torch.zeros(n), torch.full((n,), math.inf))
+    assert int(hit.sum()) > 1000
+    x = p + dist.nan_to_num(posinf=0.0)[:, None] * wi
+    cos_l = ((x - c) / r[:, None] * wi).sum(1).abs()
+    dist2 = (dist.nan_to_num(posinf=0.0)) ** 2
+    of_hit = sphere_cone_pdf_of_hit(p, c, r, dist2, cos_l)[hit]
+    tested = sphere_cone_pdf(p, c, r, wi)[hit]
+    assert bool((of_hit > 0).all())
+    assert int((tested == 0).sum()) > 0  # the cone test does fail for some hits here
+    cone = of_hit[tested > 0]
+    torch.testing.assert_close(cone, tested[tested > 0])
+    # from inside the sphere: the area-sampling density the sampler falls back to there
+    center, radius = torch.tensor([[0.0, 1.0, 0.0]]), torch.tensor([0.05])
+    inside = sphere_cone_pdf_of_hit(center + 0.01, center, radius, torch.tensor([0.0016]), torch.tensor([0.8]))
+    torch.testing.assert_close(inside, torch.tensor([0.0016 / (0.8 * 4 * math.pi * 0.05**2)]))

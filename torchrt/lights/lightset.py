@@ -458,9 +458,9 @@ class LightSet:
             c, r = self.sph_center[li], self.sph_radius[li]
             rad[sph] = self.sph_radiance[li]
             if self.sphere_sampling == "cone":
-                from torchrt.lights.sampling import sphere_cone_pdf
+                from torchrt.lights.sampling import sphere_cone_pdf_of_hit
 
-                pdf_dir[sph] = sphere_cone_pdf(prev_p[sph], c, r, direction[sph])
+                pdf_dir[sph] = sphere_cone_pdf_of_hit(prev_p[sph], c, r, dist2[sph], cos_l[sph])
             else:
                 pdf_dir[sph] = dist2[sph] / (cos_l[sph] * 4 * math.pi * r**2)
         pmf = self.selection_pmf(prev_p, prev_n, torch.where(tri | sph, light, -1))

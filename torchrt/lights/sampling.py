@@ -29,6 +29,7 @@ __all__ = [
     "sphere_area_pdf",
     "sphere_area_sample",
     "sphere_cone_pdf",
+    "sphere_cone_pdf_of_hit",
     "sphere_cone_sample",
     "triangle_area_pdf",
     "triangle_area_sample",
@@ -123,6 +124,31 @@ def sphere_cone_pdf(p: torch.Tensor, center: torch.Tensor, radius: torch.Tensor,
     inside_cone = (wi * axis).sum(1) >= cos_max
     pdf = 1.0 / (2 * math.pi * one_minus.clamp(min=1e-30))
     return torch.where(inside_cone, pdf, torch.zeros_like(pdf))
+
+
+def sphere_cone_pdf_of_hit(
+    p: torch.Tensor, center: torch.Tensor, radius: torch.Tensor, dist2: torch.Tensor, cos_l: torch.Tensor
+) -> torch.Tensor:
+    """Solid-angle density of :func:`sphere_cone_sample` along a direction from ``p`` known to hit the sphere.
+
+    For the MIS weight of a BSDF-sampled ray that hit the light: the cone's density without
+    :func:`sphere_cone_pdf`'s test whether the direction lies in the cone, which rounding fails at
+    the silhouette for rays that did hit (a zero pdf there gives the hit the full MIS weight, a
+    firefly); from inside the sphere, the area-sampling density ``dist2 / (cos_l 4 pi r^2)`` that
+    :func:`sphere_cone_sample` falls back to there. As pbrt-v4's ``Sphere::PDF``.
+
+    Args:
+        p: (N,3) the shading points.
+        center: (N,3) sphere centres.
+        radius: (N,) radii.
+        dist2: (N,) squared distances from ``p`` to the hit points.
+        cos_l: (N,) ``|cos|`` between the ray and the sphere's normal at the hit.
+    """
+    _, one_minus = _cos_max(p, center, radius)
+    cone = 1.0 / (2 * math.pi * one_minus.clamp(min=1e-30))
+    inside = ((center - p) ** 2).sum(1) <= radius * radius
+    area = dist2 / (cos_l.clamp(min=1e-30) * 4 * math.pi * (radius * radius))
+    return torch.where(inside, area, cone)
 
 
 def triangle_area_sample(

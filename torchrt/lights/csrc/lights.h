@@ -236,6 +236,16 @@ inline float sphere_cone_pdf(V3 p, V3 c, float r, V3 wi) {
   return dot(wi, axis) >= cos_max ? pdf : 0.0f;
 }
 
+// lights/sampling.py sphere_cone_pdf_of_hit: the density along a direction known to hit the sphere
+inline float sphere_cone_pdf_of_hit(V3 p, V3 c, float r, float dist2, float cos_l) {
+  float cos_max, one_minus;
+  cone_of(p, c, r, cos_max, one_minus);
+  const float cone = 1.0f / (6.28318530717958647692f * clamp_min(one_minus, 1e-30f));
+  const V3 cp = c - p;
+  const float area = dist2 / (clamp_min(cos_l, 1e-30f) * 4.0f * kPi * (r * r));
+  return dot(cp, cp) <= r * r ? area : cone;
+}
+
 // lightset.py spot_falloff (Mitsuba 3's spot profile; points pass cutoff = beam = pi)
 inline float spot_falloff(float cos_theta, float cutoff, float beam) {
   const float angle = acos_f(clamp(cos_theta, -1.0f, 1.0f));
@@ -619,7 +629,7 @@ inline void hit_emission(const TrtLights& L, int64_t prim, V3 x, V3 ng, V3 d, V3
     const float r = L.sph_radius[i];
     radiance = load3(L.sph_radiance + 3 * i);
     if (L.sphere_cone) {
-      pdf_dir = sphere_cone_pdf(prev_p, load3(L.sph_center + 3 * i), r, d);
+      pdf_dir = sphere_cone_pdf_of_hit(prev_p, load3(L.sph_center + 3 * i), r, dist2, cos_l);
     } else {
       pdf_dir = dist2 / (cos_l * 4.0f * kPi * (r * r));
     }
